@@ -1,0 +1,31 @@
+# Two set-up-free entry points for a fresh machine: `make demo` and `make test`.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export DVC_NO_ANALYTICS := 1
+# DVC runs stage commands through the shell using PATH: put the venv first so stages use its python.
+export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
+
+.PHONY: demo test install clean-data
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip 2>&1 | grep -v "is ignored" || true
+	# torch first: the local CPU build; the project's range is then already satisfied.
+	$(PY) -m pip install -q torch==2.13.0 2>&1 | grep -v "is ignored" || true
+	$(PY) -m pip install -q -e '.[dev]' 2>&1 | grep -v "is ignored" || true
+	$(PY) -m pip check
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	dvc repro
+	$(PY) -m stages report-table
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+clean-data:
+	rm -rf data/raw/synthetic

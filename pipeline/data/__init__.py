@@ -1,0 +1,1 @@
+"""Dataset readers: raw on-disk formats of Oxford RobotCar and nuScenes."""

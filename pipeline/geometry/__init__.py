@@ -1,0 +1,1 @@
+"""Pure geometry: rigid transforms, rotations and pinhole cameras. Imports nothing of ours."""

@@ -1,0 +1,1 @@
+"""Synthetic driving world: geometry, rendering and the raw-format (nuScenes/RobotCar) writers."""

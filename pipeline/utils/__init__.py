@@ -1,0 +1,1 @@
+"""Small, dependency-free helpers (atomic writes, hashing). Imports nothing of ours."""

@@ -1,0 +1,3 @@
+from stages.cli import app
+
+app(prog_name="promptmono")

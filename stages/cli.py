@@ -1,0 +1,18 @@
+"""The ``promptmono`` command: one subcommand per pipeline stage (also ``python -m stages``)."""
+
+from __future__ import annotations
+
+import typer
+
+from stages import synth
+
+app = typer.Typer(
+    name="promptmono",
+    help="PromptMono pipeline stages (each is also a DVC stage in dvc.yaml). "
+    "Every command reads params.yaml (--params) and accepts --set key=value overrides.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+)
+app.command("synth")(synth.synth)
+app.command("synth-check")(synth.synth_check)

@@ -1,0 +1,67 @@
+"""`promptmono synth`: render the synthetic driving world into real RobotCar and nuScenes raw trees."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from stages.common import ParamsOption, SetOption, fail, load
+
+
+def synth(
+    out: Annotated[Path, typer.Option(help="Output root; gets robotcar/ and nuscenes/ (replaced atomically).")],
+    profile: Annotated[Optional[str], typer.Option(help="Profile from synth.profiles (tiny, default, ...).")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="World seed (default: synth.seed).")] = None,
+    workers: Annotated[Optional[int], typer.Option(help="Worker processes (default: synth.workers).")] = None,
+    preview: Annotated[bool, typer.Option(help="Also write OUT/preview.png: a contact sheet of day / night / "
+                                                "rain images and depth, read back from the written files.")] = False,
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """Render day, night and rain sequences of a procedural street with exact depth and poses, written in
+    the real Oxford RobotCar and nuScenes (v1.0-trainval) on-disk formats. The same seed gives
+    byte-identical files."""
+    from pipeline.synthetic.generate import generate
+    from pipeline.synthetic.preview import write_preview
+
+    cfg = load(params, set_).synth
+    try:
+        summary = generate(cfg, out, profile, seed, workers)
+    except ValueError as e:
+        fail(str(e))
+    rc = summary["robotcar"]
+    typer.echo(f"wrote {out} (profile {summary['profile']}, seed {summary['seed']}) in {summary['seconds_total']} s")
+    for name, run in rc.items():
+        typer.echo(f"  robotcar {name} [{run['condition']}]: {run['frames']} frames in "
+                   f"{len(run['frames_per_chunk'])} chunks, {run['lidar_scans']} lms_front scans")
+    for key, d in sorted(summary["nuscenes"]["scenes"].items()):
+        typer.echo(f"  nuscenes {key}: {d['scenes']} scenes, {d['keyframes']} keyframes, "
+                   f"{d['camera_frames']} CAM_FRONT images")
+    typer.echo("  seconds per frame (one worker): " + json.dumps(summary["seconds_per_frame_one_worker"]))
+    if preview:
+        path = write_preview(out)
+        typer.echo(f"preview: {path}")
+
+
+def synth_check(
+    root: Annotated[Path, typer.Option(help="A tree written by `promptmono synth`.")],
+    out: Annotated[Path, typer.Option(help="JSON file for the figures (a DVC metric).")],
+    frames: Annotated[int, typer.Option(help="Frame pairs per sequence to measure.")] = 6,
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """Measure the synthetic world against its own ground truth: warping consistency per condition,
+    the RobotCar reader's recovery of the rendered image, and the official nuScenes devkit's
+    lidar-to-camera projection against the ground-truth depth."""
+    from pipeline.synthetic.checks import run_checks
+    from pipeline.utils.atomic import atomic_write_text
+
+    cfg = load(params, set_).synth
+    if not (root / "robotcar").is_dir() or not (root / "nuscenes").is_dir():
+        fail(f"{root}: expected robotcar/ and nuscenes/ written by `promptmono synth --out {root}`")
+    report = run_checks(cfg, root, frames)
+    atomic_write_text(out, json.dumps(report, indent=2, sort_keys=True) + "\n")
+    typer.echo(json.dumps(report, indent=2, sort_keys=True))
