@@ -16,6 +16,8 @@ def synth(
     profile: Annotated[Optional[str], typer.Option(help="Profile from synth.profiles (tiny, default, ...).")] = None,
     seed: Annotated[Optional[int], typer.Option(help="World seed (default: synth.seed).")] = None,
     workers: Annotated[Optional[int], typer.Option(help="Worker processes (default: synth.workers).")] = None,
+    timings: Annotated[Optional[Path], typer.Option(help="Write render timings here (JSON); kept out of "
+                                                        "OUT so the tree is byte-identical across runs.")] = None,
     preview: Annotated[bool, typer.Option(help="Also write OUT/preview.png: a contact sheet of day / night / "
                                                 "rain images and depth, read back from the written files.")] = False,
     params: ParamsOption = Path("params.yaml"),
@@ -33,14 +35,19 @@ def synth(
     except ValueError as e:
         fail(str(e))
     rc = summary["robotcar"]
-    typer.echo(f"wrote {out} (profile {summary['profile']}, seed {summary['seed']}) in {summary['seconds_total']} s")
+    timing = summary["timing"]
+    typer.echo(f"wrote {out} (profile {summary['profile']}, seed {summary['seed']}) in {timing['seconds_total']} s")
     for name, run in rc.items():
         typer.echo(f"  robotcar {name} [{run['condition']}]: {run['frames']} frames in "
                    f"{len(run['frames_per_chunk'])} chunks, {run['lidar_scans']} lms_front scans")
     for key, d in sorted(summary["nuscenes"]["scenes"].items()):
         typer.echo(f"  nuscenes {key}: {d['scenes']} scenes, {d['keyframes']} keyframes, "
                    f"{d['camera_frames']} CAM_FRONT images")
-    typer.echo("  seconds per frame (one worker): " + json.dumps(summary["seconds_per_frame_one_worker"]))
+    typer.echo("  seconds per task (one worker): " + json.dumps(timing["seconds_per_task_one_worker"]))
+    if timings is not None:
+        from pipeline.utils.atomic import atomic_write_text
+
+        atomic_write_text(timings, json.dumps(timing | {"profile": summary["profile"]}, indent=2) + "\n")
     if preview:
         path = write_preview(out)
         typer.echo(f"preview: {path}")
@@ -55,13 +62,14 @@ def synth_check(
 ) -> None:
     """Measure the synthetic world against its own ground truth: warping consistency per condition,
     the RobotCar reader's recovery of the rendered image, and the official nuScenes devkit's
-    lidar-to-camera projection against the ground-truth depth."""
+    lidar-to-camera projection against the ground-truth depth. The world is rebuilt from the params
+    recorded in ROOT/synthetic_summary.json (those that wrote the tree); --params is only validated."""
     from pipeline.synthetic.checks import run_checks
     from pipeline.utils.atomic import atomic_write_text
 
-    cfg = load(params, set_).synth
+    load(params, set_)
     if not (root / "robotcar").is_dir() or not (root / "nuscenes").is_dir():
         fail(f"{root}: expected robotcar/ and nuscenes/ written by `promptmono synth --out {root}`")
-    report = run_checks(cfg, root, frames)
+    report = run_checks(root, frames)
     atomic_write_text(out, json.dumps(report, indent=2, sort_keys=True) + "\n")
     typer.echo(json.dumps(report, indent=2, sort_keys=True))

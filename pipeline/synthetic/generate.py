@@ -104,12 +104,13 @@ def generate(cfg: SynthConfig, out: Path, profile_name: str | None = None, seed:
             bar.close()
             _STATE.clear()
         tables = nuscenes_writer.finalize(tmp / "nuscenes", plans.nuscenes)
-        summary = _summary(plans, profile_name, seed, workers, timings, tables, time.perf_counter() - start, cfg)
+        summary = _summary(plans, profile_name, seed, tables, cfg)
+        # The tree holds only deterministic content; timings are returned (and written elsewhere).
         (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
-    return summary
+    return summary | {"timing": _timing(plans, workers, timings, time.perf_counter() - start)}
 
 
-def _summary(plans: Plans, profile_name, seed, workers, timings, tables, seconds, cfg) -> dict:
+def _summary(plans: Plans, profile_name, seed, tables, cfg) -> dict:
     rc_runs = {
         run.name: {
             "condition": run.condition,
@@ -126,21 +127,29 @@ def _summary(plans: Plans, profile_name, seed, workers, timings, tables, seconds
         d["scenes"] += 1
         d["keyframes"] += len(e.spec.lidar_timestamps_us)
         d["camera_frames"] += len(e.spec.camera_timestamps_us)
+    return {
+        "profile": profile_name,
+        "seed": seed,
+        "render_scale": plans.robotcar.profile.render_scale,
+        "note": "images and depth rendered at render_scale of native size, then upsampled (see render.py)",
+        "robotcar": rc_runs,
+        "nuscenes": {"scenes": ns_scenes, "tables": tables},
+        # The params that shape the data (not `workers`, which cannot change a byte of it).
+        "params": {k: v for k, v in to_dict(cfg).items() if k != "workers"},
+    }
+
+
+def _timing(plans: Plans, workers: int, timings: dict, seconds: float) -> dict:
     per_frame = {}
     if "robotcar_frame" in timings:
         per_frame["robotcar_1280x960"] = sum(timings["robotcar_frame"]) / len(timings["robotcar_frame"])
     if "nuscenes_scene" in timings:
         n = sum(len(e.spec.camera_timestamps_us) for e in plans.nuscenes.scenes)
         per_frame["nuscenes_scene_per_camera_frame"] = sum(timings["nuscenes_scene"]) / max(n, 1)
+    if "robotcar_lidar" in timings:
+        per_frame["robotcar_lms_front_run"] = sum(timings["robotcar_lidar"]) / len(timings["robotcar_lidar"])
     return {
-        "profile": profile_name,
-        "seed": seed,
         "workers": workers,
-        "render_scale": plans.robotcar.profile.render_scale,
-        "note": "images and depth rendered at render_scale of native size, then upsampled (see render.py)",
-        "robotcar": rc_runs,
-        "nuscenes": {"scenes": ns_scenes, "tables": tables},
         "seconds_total": round(seconds, 2),
-        "seconds_per_frame_one_worker": {k: round(v, 4) for k, v in per_frame.items()},
-        "params": to_dict(cfg),
+        "seconds_per_task_one_worker": {k: round(v, 4) for k, v in per_frame.items()},
     }

@@ -294,7 +294,7 @@ def _night_effects(img, depth, scene, k, t_world_cam, rng) -> np.ndarray:
                  (0.15 * s, 0.12 * s, 0.1 * s), max(1, int(0.002 * w)), cv2.LINE_AA)
     img = img + cv2.GaussianBlur(flare, (0, 0), max(1.0, w / 600.0))
     # Sensor noise: read noise plus signal-dependent shot noise (high gain at night).
-    noise = rng.standard_normal(img.shape).astype(np.float32)
+    noise = rng.standard_normal(img.shape, dtype=np.float32)
     img = img + noise * (SENSOR_READ_NOISE + SENSOR_SHOT_NOISE * np.sqrt(np.clip(img, 0, None)))
     return img
 

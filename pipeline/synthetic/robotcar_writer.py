@@ -30,6 +30,10 @@ from pipeline.utils.hashing import stable_seed
 
 RUN_CONDITIONS = {"day": "day-clear", "night": "night"}
 LMS_MAX_RANGE_M = 50.0  # LMS-151 range
+# Before the shared test chunk, run i drives this much faster (even i) or slower (odd i), so the
+# training chunks of the runs cover other stretches of the street (other drives, not other views).
+HISTORY_SPEED_OFFSET_MPS = 3.0
+LMS_DECIMALS = 6
 # Vehicle (= stereo camera) frame x forward, y right, z down, at the camera; ego frame x forward,
 # y left, z up on the ground below it.
 _R_EGO_VEHICLE = np.diag([1.0, -1.0, -1.0])
@@ -109,7 +113,7 @@ def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCa
             raise ValueError(f"synth robotcar.runs: unknown run key {key!r}; expected {sorted(RUN_CONDITIONS)}")
         # Training chunks: a run-specific speed history before the shared test chunk.
         stop_at = tau_first + 1.5 * rc.frames_per_chunk * frame_dt if rc.stop_s > 0 else None
-        spec = DriveSpec(**shared, history_amplitude=3.0, history_phase=float(rng.uniform(0, 2 * np.pi)) + i,
+        spec = DriveSpec(**shared, history_offset=HISTORY_SPEED_OFFSET_MPS * (-1) ** i, history_amplitude=3.0, history_phase=float(rng.uniform(0, 2 * np.pi)) + i,
                          stop_at=stop_at, stop_duration=rc.stop_s)
         epoch = run_epoch_us(name)
         t0_us = epoch + int(round((rc.lidar_margin_s + 1.0 - tau_first) * 1e6))
@@ -190,6 +194,7 @@ def write_lidar(out: Path, plan: RobotCarPlan, run_index: int, scans_per_batch: 
     g_vehicle_laser = se3_from_xyzrpy(*rf.EXTRINSICS_LMS_FRONT)
     beams = rf.lms151_beam_directions()
     angles = np.arctan2(beams[:, 1], beams[:, 0])
+    cos_a, sin_a = np.cos(angles), np.sin(angles)
     drive = plan.drive(run)
     n_beams = len(beams)
     total = 0
@@ -204,7 +209,10 @@ def write_lidar(out: Path, plan: RobotCarPlan, run_index: int, scans_per_batch: 
         rng, refl = rng.reshape(len(times), n_beams), refl.reshape(len(times), n_beams)
         for i, t_us in enumerate(times):
             ok = np.isfinite(rng[i])
-            pts = np.stack([rng[i, ok] * np.cos(angles[ok]), rng[i, ok] * np.sin(angles[ok]), refl[i, ok]], -1)
+            pts = np.stack([rng[i, ok] * cos_a[ok], rng[i, ok] * sin_a[ok], refl[i, ok]], -1)
+            # Round to 1 um (the sensor resolves mm): numpy's SIMD transcendental kernels can differ
+            # in the last bit between processes, and files must be byte-identical for any worker count.
+            pts = np.round(pts, LMS_DECIMALS)
             if len(pts) == 0:  # an empty scan is not representable; real scans always see the road
                 pts = np.array([[LMS_MAX_RANGE_M, 0.0, 0.0]])
             rf.write_lms_scan(out / run.name / "lms_front" / f"{int(t_us)}.bin", pts)

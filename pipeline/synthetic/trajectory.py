@@ -17,6 +17,7 @@ from pipeline.synthetic.world import Road
 
 _DT = 1e-3  # integration step of the speed profile (s)
 _ARC_STEP = 0.05  # resolution of the arc-length table (m)
+HISTORY_FADE_S = 0.6  # a run-specific speed history ends this long before tau = 0 (~5 m/s^2 at most)
 
 
 @dataclass(frozen=True)
@@ -33,7 +34,8 @@ class DriveSpec:
     yaw_wobble: float
     pitch_wobble: float
     wobble_phase: float
-    history_amplitude: float = 0.0  # extra speed (m/s) applied only before tau = 0 (other poses there)
+    history_offset: float = 0.0  # extra speed (m/s) applied only before tau = 0 (other poses there)
+    history_amplitude: float = 0.0  # ... plus an oscillation of this amplitude
     history_phase: float = 0.0
     stop_at: float | None = None  # tau of the middle of a stop
     stop_duration: float = 0.0
@@ -43,11 +45,11 @@ def speed_profile(spec: DriveSpec, tau: np.ndarray) -> np.ndarray:
     """Speed (m/s) at ``tau``: a smooth oscillation within ``speed_range``, with an optional stop."""
     lo, hi = spec.speed_range
     v = lo + (hi - lo) * (0.5 + 0.5 * np.sin(2 * np.pi * tau / spec.speed_period + spec.speed_phase))
-    if spec.history_amplitude:
-        # Fades out over the 2 s before tau = 0, so drives that differ here share everything after.
-        before = 1.0 - np.clip((tau + 2.0) / 2.0, 0.0, 1.0)
+    if spec.history_amplitude or spec.history_offset:
+        # Fades out over the last HISTORY_FADE_S before tau = 0: drives that differ here share the rest.
+        before = 1.0 - np.clip((tau + HISTORY_FADE_S) / HISTORY_FADE_S, 0.0, 1.0)
         before = before * before * (3 - 2 * before)
-        v = v + spec.history_amplitude * np.sin(2 * np.pi * tau / (0.63 * spec.speed_period)
+        v = v + spec.history_offset * before + spec.history_amplitude * np.sin(2 * np.pi * tau / (0.63 * spec.speed_period)
                                                 + spec.history_phase) * before
         v = np.clip(v, lo, hi)
     if spec.stop_at is not None and spec.stop_duration > 0:
@@ -58,23 +60,32 @@ def speed_profile(spec: DriveSpec, tau: np.ndarray) -> np.ndarray:
     return v
 
 
+def _cumulative(values: np.ndarray, step: float) -> np.ndarray:
+    """Trapezoidal running integral starting at 0 (``step`` may be negative)."""
+    return np.concatenate([[0.0], np.cumsum(0.5 * (values[1:] + values[:-1]) * step)])
+
+
 class Drive:
     def __init__(self, road: Road, spec: DriveSpec):
         self.road, self.spec = road, spec
-        # Integrate the speed from tau = 0 in both directions so the pose at tau = 0 is exact.
-        t_lo, t_hi = spec.tau_start - 1.0, spec.tau_end + 1.0
-        n_neg = int(np.ceil(max(0.0, -t_lo) / _DT))
-        n_pos = int(np.ceil(max(0.0, t_hi) / _DT))
-        self._tau = np.arange(-n_neg, n_pos + 1) * _DT
-        v = speed_profile(spec, self._tau)
-        s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * _DT)])
-        self._s = s - s[n_neg]  # arc length relative to tau = 0
-        # Arc-length table of the centre line around the drive, to convert arc length to abscissa.
-        span = float(self._s[-1] - self._s[0]) + 40.0
-        xs = spec.x_at_tau0 + np.arange(-span - 20.0, span + 20.0, _ARC_STEP)
-        ds = np.sqrt(1.0 + road.slope(xs) ** 2) * _ARC_STEP
-        arc = np.concatenate([[0.0], np.cumsum(0.5 * (ds[1:] + ds[:-1]))])
-        self._xs, self._arc = xs, arc - np.interp(spec.x_at_tau0, xs, arc)
+        # Integrate the speed outwards from tau = 0 in each direction separately, so everything at
+        # tau >= 0 depends only on the speed at tau >= 0 (drives sharing it are bit-identical there).
+        n_neg = int(np.ceil(max(0.0, -(spec.tau_start - 1.0)) / _DT))
+        n_pos = int(np.ceil(max(0.0, spec.tau_end + 1.0) / _DT))
+        tau_pos = np.arange(n_pos + 1) * _DT
+        tau_neg = -np.arange(n_neg + 1) * _DT
+        self._tau = np.concatenate([tau_neg[:0:-1], tau_pos])
+        self._s = np.concatenate([_cumulative(speed_profile(spec, tau_neg), -_DT)[:0:-1],
+                                  _cumulative(speed_profile(spec, tau_pos), _DT)])
+        # Arc-length table of the centre line, on a grid fixed by the spec (not by the speeds).
+        lo, hi = spec.speed_range
+        n_x = int(np.ceil(((spec.tau_end - spec.tau_start + 4.0) * hi + 40.0) / _ARC_STEP))
+        offsets = np.arange(-n_x, n_x + 1) * _ARC_STEP
+        xs = spec.x_at_tau0 + offsets
+        ds = np.sqrt(1.0 + road.slope(xs) ** 2)
+        fwd = _cumulative(ds[n_x:], _ARC_STEP)
+        back = _cumulative(ds[: n_x + 1][::-1], -_ARC_STEP)[::-1]
+        self._xs, self._arc = xs, np.concatenate([back[:-1], fwd])
 
     def abscissa(self, tau) -> np.ndarray:
         s = np.interp(tau, self._tau, self._s)

@@ -1,0 +1,233 @@
+"""The synthetic world, end to end on the `tiny` profile: real files read back through real readers
+(our RobotCar reader, the official nuScenes devkit) and measured against the exact ground truth."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from pipeline.config import load_params
+from pipeline.data.robotcar import raw as rc_raw
+from pipeline.geometry.camera import project, transform
+from pipeline.geometry.transforms import se3_inverse
+from pipeline.synthetic import checks
+from pipeline.synthetic.generate import generate
+from tests.conftest import PARAMS
+
+DAY, NIGHT = "2014-12-09-13-21-02", "2014-12-16-18-44-24"
+
+
+def _tree_digest(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file() and p.name != "preview.png"}
+
+
+def test_robotcar_layout_and_counts(tiny_tree, tiny_summary):
+    rc = tiny_tree / "robotcar"
+    prof = load_params(PARAMS).synth.profiles["tiny"].robotcar
+    for run in (DAY, NIGHT):
+        ts = rc_raw.read_timestamps(rc / run / "stereo.timestamps")
+        assert sorted(set(ts[:, 1])) == list(range(1, prof.chunks + 1))
+        assert (np.bincount(ts[:, 1])[1:] == prof.frames_per_chunk).all()
+        pngs = sorted(int(p.stem) for p in (rc / run / "stereo" / "left").glob("*.png"))
+        assert pngs == sorted(ts[:, 0].tolist())
+        raw = cv2.imread(str(rc / run / "stereo" / "left" / f"{pngs[0]}.png"), cv2.IMREAD_UNCHANGED)
+        assert raw.shape == (960, 1280) and raw.dtype == np.uint8
+        depth = np.load(rc / run / "synthetic_gt" / "depth" / f"{pngs[0]}.npy")
+        assert depth.shape == (960, 1280) and depth.dtype == np.float32
+        assert (depth == 0).any() and (depth[depth > 0] < 170).all()  # sky is 0, the rest is metric
+        lms = rc_raw.read_timestamps(rc / run / "lms_front.timestamps")
+        assert lms[0, 0] < ts[0, 0] - 4e6 and lms[-1, 0] > ts[-1, 0] + 4e6  # covers a +-4 s GT window
+        assert len(list((rc / run / "lms_front").glob("*.bin"))) == len(lms)
+        ins = rc_raw.read_ins(rc / run / "gps" / "ins.csv")
+        assert ins.timestamps[0] < lms[0, 0] and ins.timestamps[-1] > lms[-1, 0]  # poses bracket scans
+        vo = rc_raw.read_vo(rc / run / "vo" / "vo.csv")
+        assert len(vo.source_timestamps) == len(ts) - 1
+    model = rc_raw.read_camera_model(rc / "models")
+    assert model.fx == pytest.approx(983.044006)
+    assert (rc / "models" / "stereo_wide_left_distortion_lut.bin").stat().st_size == 19_660_800
+    for name in ("stereo", "lms_front", "ins"):
+        rc_raw.read_extrinsics(rc / "extrinsics" / f"{name}.txt")
+    assert tiny_summary["robotcar"][NIGHT]["condition"] == "night"
+
+
+def test_robotcar_motion_is_urban_driving(tiny_tree):
+    poses = checks._read_poses_csv(tiny_tree / "robotcar" / DAY / "synthetic_gt" / "poses.csv")
+    ts = np.array(sorted(poses))
+    centres = np.stack([poses[t][:3, 3] for t in ts])
+    speed = np.linalg.norm(np.diff(centres, axis=0), axis=1) / (np.diff(ts) / 1e6)
+    assert speed.min() >= 4.9 and speed.max() <= 15.1
+    assert np.allclose(centres[:, 2], 1.5, atol=0.02)  # camera 1.5 m above the road
+    # camera axes: z (optical axis) horizontal-ish and forward along the motion
+    forward = np.stack([poses[t][:3, 2] for t in ts[:-1]])
+    motion = np.diff(centres, axis=0) / np.linalg.norm(np.diff(centres, axis=0), axis=1, keepdims=True)
+    assert (np.einsum("ij,ij->i", forward, motion) > 0.99).all()
+
+
+def test_paired_test_chunks_share_poses_and_depth_but_not_training_chunks(tiny_tree):
+    rc = tiny_tree / "robotcar"
+    day = checks._read_poses_csv(rc / DAY / "synthetic_gt" / "poses.csv")
+    night = checks._read_poses_csv(rc / NIGHT / "synthetic_gt" / "poses.csv")
+    tsd = rc_raw.read_timestamps(rc / DAY / "stereo.timestamps")
+    tsn = rc_raw.read_timestamps(rc / NIGHT / "stereo.timestamps")
+    last = tsd[:, 1].max()
+    d6, n6 = tsd[tsd[:, 1] == last, 0], tsn[tsn[:, 1] == last, 0]
+    for a, b in zip(d6, n6):
+        assert np.array_equal(day[a], night[b])
+        assert np.array_equal(np.load(rc / DAY / "synthetic_gt" / "depth" / f"{a}.npy"),
+                              np.load(rc / NIGHT / "synthetic_gt" / "depth" / f"{b}.npy"))
+    train_d = np.stack([day[t][:3, 3] for t in tsd[tsd[:, 1] < last, 0]])
+    train_n = np.stack([night[t][:3, 3] for t in tsn[tsn[:, 1] < last, 0]])
+    assert np.abs(train_d - train_n).max() > 0.3  # different drives before the test chunk (tiny: ~1 s)
+    day_img = rc_raw.load_stereo_image(rc / DAY / "stereo" / "left" / f"{d6[0]}.png", None, None)
+    night_img = rc_raw.load_stereo_image(rc / NIGHT / "stereo" / "left" / f"{n6[0]}.png", None, None)
+    assert day_img.mean() > 1.5 * night_img.mean()  # ...and they look different
+
+
+def test_default_plan_drives_training_chunks_elsewhere():
+    """Without rendering: in the default profile, training poses of the two runs differ by metres."""
+    from pipeline.synthetic.robotcar_writer import camera_pose, plan_robotcar
+
+    cfg = load_params(PARAMS).synth
+    plan = plan_robotcar(cfg, cfg.selected("default"), cfg.seed)
+    day, night = plan.runs
+    last = day.frame_chunk.max()
+    gap = [np.linalg.norm(camera_pose(plan, day, a)[:3, 3] - camera_pose(plan, night, b)[:3, 3])
+           for a, b in zip(day.frame_us, night.frame_us)]
+    train = np.asarray(gap)[day.frame_chunk < last]
+    test = np.asarray(gap)[day.frame_chunk == last]
+    assert np.median(train) > 3.0 and test.max() == 0.0
+
+
+def test_nuscenes_loads_in_the_official_devkit_with_splits_and_conditions(tiny_tree):
+    from nuscenes.nuscenes import NuScenes
+    from nuscenes.utils.splits import create_splits_scenes
+
+    nusc = NuScenes("v1.0-trainval", str(tiny_tree / "nuscenes"), verbose=False)
+    splits = create_splits_scenes()
+    seen = set()
+    for scene in nusc.scene:
+        split = "train" if scene["name"] in splits["train"] else "val" if scene["name"] in splits["val"] else None
+        d = scene["description"].lower()
+        condition = "night" if "night" in d else "day-rain" if "rain" in d else "day-clear"
+        seen.add((split, condition))
+    assert seen == {(s, c) for s in ("train", "val") for c in ("day-clear", "night", "day-rain")}
+    sample = nusc.sample[0]
+    cam = nusc.get("sample_data", sample["data"]["CAM_FRONT"])
+    assert (cam["width"], cam["height"]) == (1600, 900) and cam["is_key_frame"]
+    pts = np.fromfile(tiny_tree / "nuscenes" / nusc.get("sample_data", sample["data"]["LIDAR_TOP"])["filename"],
+                      dtype=np.float32).reshape(-1, 5)
+    assert len(pts) > 1000 and set(np.unique(pts[:, 4])) <= set(range(32))
+
+
+def test_nuscenes_val_scenes_are_paired_across_conditions(tiny_tree):
+    ns = tiny_tree / "nuscenes"
+    scenes = {s["name"]: s for s in json.loads((ns / "synthetic_gt" / "scenes.json").read_text())["scenes"]}
+    val = [s for s in scenes.values() if s["split"] == "val"]
+    assert len({s["metadata"]["drive_id"] for s in val}) == 1 and len(val) == 3
+    ego = {r["token"]: r for r in json.loads((ns / "v1.0-trainval" / "ego_pose.json").read_text())}
+    sd = json.loads((ns / "v1.0-trainval" / "sample_data.json").read_text())
+    log_scene = {s["log_name"]: s["name"] for s in val}
+    per_scene = {}
+    for r in sd:
+        log = Path(r["filename"]).name.split("__")[0]
+        if log in log_scene and "CAM_FRONT" in r["filename"]:
+            per_scene.setdefault(log_scene[log], []).append(r)
+    series = [sorted(v, key=lambda r: r["timestamp"]) for v in per_scene.values()]
+    for a, b in zip(series[0], series[1]):
+        assert ego[a["ego_pose_token"]]["translation"] == ego[b["ego_pose_token"]]["translation"]
+        assert np.array_equal(np.load(ns / "synthetic_gt" / "depth" / f"{a['token']}.npy"),
+                              np.load(ns / "synthetic_gt" / "depth" / f"{b['token']}.npy"))
+
+
+def test_figures_against_ground_truth(tiny_tree):
+    """The issue's yardsticks on the tiny tree: warping, devkit projection, reader recovery."""
+    report = checks.run_checks(tiny_tree, pairs=3)
+    warp = report["warp_mae"]
+    assert warp["robotcar"]["day-clear"]["warped_mae"] < 0.03
+    assert warp["nuscenes"]["day-clear"]["warped_mae"] < 0.03
+    for ds in ("robotcar", "nuscenes"):
+        for cond, w in warp[ds].items():
+            assert w["warped_mae"] < w["unwarped_mae"] or cond == "night", (ds, cond, w)
+        # night breaks photometric constancy (moving headlights, noise): warping cannot fix it
+        assert warp[ds]["night"]["warped_mae"] > warp[ds]["day-clear"]["warped_mae"]
+    dk = report["nuscenes_devkit_projection"]
+    assert dk["structure_ok"] and dk["verify_setup"] == "devkit"
+    assert dk["median_rel_error"] < 0.01 and dk["n_points"] > 1000
+    assert report["robotcar_reader_vs_render"]["day-clear"]["mae"] < 0.01
+
+
+def test_lms_front_scans_agree_with_the_depth_ground_truth(tiny_tree):
+    """Scans swept +-1 s with INS poses and the real extrinsics, projected into a test frame."""
+    rc = tiny_tree / "robotcar"
+    run = rc / DAY
+    model = rc_raw.read_camera_model(rc / "models")
+    g_vehicle_laser = rc_raw.read_extrinsics(rc / "extrinsics" / "lms_front.txt")
+    g_vehicle_ins = rc_raw.read_extrinsics(rc / "extrinsics" / "ins.txt")
+    ins = rc_raw.read_ins(run / "gps" / "ins.csv")
+    ts = rc_raw.read_timestamps(run / "stereo.timestamps")
+    t_img = int(ts[ts[:, 1] == ts[:, 1].max()][1, 0])
+    lms = rc_raw.read_timestamps(run / "lms_front.timestamps")[:, 0]
+    window = lms[(lms >= t_img - 1_000_000) & (lms <= t_img + 1_000_000)]
+    poses = rc_raw.interpolate_poses(ins.timestamps, ins.poses, np.concatenate([[t_img], window]))
+    vehicle = poses @ se3_inverse(g_vehicle_ins)  # T_ned_vehicle
+    cam_from_ned = se3_inverse(vehicle[0] @ model.G_camera_image)
+    pts = []
+    for k, t in enumerate(window):
+        scan = rc_raw.read_lms_scan(run / "lms_front" / f"{t}.bin")
+        xyz = np.stack([scan[:, 0], scan[:, 1], np.zeros(len(scan))], -1)
+        pts.append(transform(cam_from_ned @ vehicle[k + 1] @ g_vehicle_laser, xyz))
+    pts = np.concatenate(pts)
+    u, v, z = project(pts, model.K)
+    ok = (z > 1) & (u >= 0) & (u <= 1279) & (v >= 0) & (v <= 959)
+    gt = np.load(run / "synthetic_gt" / "depth" / f"{t_img}.npy")[np.rint(v[ok]).astype(int), np.rint(u[ok]).astype(int)]
+    rel = np.abs(gt - z[ok])[gt > 0] / gt[gt > 0]
+    assert ok.sum() > 500
+    assert np.median(rel) < 0.02
+
+
+def test_same_seed_gives_byte_identical_trees_whatever_the_worker_count(tiny_tree, tmp_path):
+    cfg = load_params(PARAMS).synth
+    again = tmp_path / "again"
+    generate(cfg, again, "tiny", seed=cfg.seed, workers=1, progress=False)
+    assert _tree_digest(again) == _tree_digest(tiny_tree)
+
+
+def test_other_seed_gives_another_world(tmp_path):
+    cfg = load_params(PARAMS, ["synth.profiles.tiny.robotcar.frames_per_chunk=1",
+                               "synth.profiles.tiny.nuscenes.scenes_per_condition={train: 1, val: 0}"]).synth
+    a = generate(cfg, tmp_path / "a", "tiny", seed=1, workers=2, progress=False)
+    assert a["seed"] == 1
+    da = np.load(next((tmp_path / "a" / "robotcar" / DAY / "synthetic_gt" / "depth").glob("*.npy")))
+    generate(cfg, tmp_path / "b", "tiny", seed=2, workers=2, progress=False)
+    db = np.load(next((tmp_path / "b" / "robotcar" / DAY / "synthetic_gt" / "depth").glob("*.npy")))
+    assert not np.array_equal(da, db)
+
+
+def test_failure_leaves_nothing_half_written(tmp_path, monkeypatch):
+    from pipeline.synthetic import robotcar_writer
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(robotcar_writer, "write_frame", boom)
+    cfg = load_params(PARAMS).synth
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("previous result")
+    with pytest.raises(RuntimeError, match="disk full"):
+        generate(cfg, out, "tiny", workers=1, progress=False)
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no partial directory left beside it
+    assert (out / "keep.txt").read_text() == "previous result"
+
+
+def test_preview_contact_sheet(tiny_tree):
+    sheet = cv2.imread(str(tiny_tree / "preview.png"))
+    assert sheet.shape == (3 * 270, 4 * 480, 3)
+    rows = [sheet[i * 270:(i + 1) * 270, :480] for i in range(3)]
+    assert rows[0].mean() > rows[1].mean() + 20  # day is brighter than night
