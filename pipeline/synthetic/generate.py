@@ -31,7 +31,7 @@ class Plans:
     nuscenes: nuscenes_writer.NuScenesPlan
 
 
-_STATE: dict = {}  # inherited by forked workers: the plans and the output directory
+_STATE: dict = {}  # the plans, distortion maps and output directory of the running generation
 
 
 def make_plans(cfg: SynthConfig, profile_name: str, seed: int) -> Plans:
@@ -67,9 +67,10 @@ def _run_task(task: tuple) -> tuple[str, int, float]:
     return kind, frames, time.perf_counter() - t0
 
 
-def _init_worker() -> None:
+def _init_worker(state: dict) -> None:
     cv2.setNumThreads(1)
     os.environ["OMP_NUM_THREADS"] = "1"
+    _STATE.update(state)
 
 
 def generate(cfg: SynthConfig, out: Path, profile_name: str | None = None, seed: int | None = None,
@@ -90,8 +91,10 @@ def generate(cfg: SynthConfig, out: Path, profile_name: str | None = None, seed:
         bar = tqdm(total=total, desc="synth", unit="frame", disable=not progress)
         try:
             if workers > 1:
-                ctx = mp.get_context("fork")
-                with ctx.Pool(workers, initializer=_init_worker) as pool:
+                # spawn, not fork: forking a process whose OpenCV/BLAS thread pools are running can
+                # deadlock the children (seen under pytest). Each worker gets the plans once.
+                ctx = mp.get_context("spawn")
+                with ctx.Pool(workers, initializer=_init_worker, initargs=(dict(_STATE),)) as pool:
                     for kind, frames, secs in pool.imap_unordered(_run_task, tasks, chunksize=1):
                         timings.setdefault(kind, []).append(secs)
                         bar.update(max(frames, 1))
