@@ -22,7 +22,7 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	dvc repro
-	$(PY) -m stages report-table
+	$(PY) -m stages show-metrics
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from stages import synth
+from stages import show, synth
 
 app = typer.Typer(
     name="promptmono",
@@ -13,6 +13,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_show_locals=False,
+    rich_markup_mode="markdown",
 )
 app.command("synth")(synth.synth)
 app.command("synth-check")(synth.synth_check)
+app.command("show-metrics")(show.show_metrics)

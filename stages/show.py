@@ -1,0 +1,42 @@
+"""`promptmono show-metrics`: print the pipeline's metric files as readable tables."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def _flatten(obj, prefix=""):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _flatten(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(obj, list) and len(obj) > 8:
+        yield prefix, f"[{len(obj)} items]"
+    else:
+        yield prefix, obj
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.5g}"
+    return str(v)
+
+
+def show_metrics(
+    directory: Annotated[Path, typer.Option("--dir", help="Folder of metric JSON files (DVC metrics).")] = Path(
+        "metrics"),
+) -> None:
+    """Print every metrics/*.json (what `make demo` ends with)."""
+    files = sorted(directory.glob("*.json"))
+    if not files:
+        typer.secho(f"error: {directory}: no metric files yet (run `dvc repro` first)", fg="red", err=True)
+        raise typer.Exit(1)
+    for path in files:
+        rows = list(_flatten(json.loads(path.read_text())))
+        width = max(len(k) for k, _ in rows)
+        typer.echo(f"\n== {path} ==")
+        for k, v in rows:
+            typer.echo(f"  {k.ljust(width)}  {_fmt(v)}")
