@@ -1,5 +1,6 @@
 # Two set-up-free entry points for a fresh machine: `make demo` and `make test`.
 SHELL := /bin/bash
+.SHELLFLAGS := -o pipefail -c
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
@@ -11,10 +12,10 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip 2>&1 | grep -v "is ignored" || true
 	# torch first: the local CPU build; the project's range is then already satisfied.
-	$(PY) -m pip install -q torch==2.13.0 2>&1 | grep -v "is ignored" || true
-	$(PY) -m pip install -q -e '.[dev]' 2>&1 | grep -v "is ignored" || true
+	# (sed drops pip's notes about this machine's empty local indexes; pipefail keeps pip's status.)
+	$(PY) -m pip install -q torch==2.13.0 2>&1 | sed '/is ignored/d'
+	$(PY) -m pip install -q -e '.[dev]' 2>&1 | sed '/is ignored/d'
 	$(PY) -m pip check
 	@touch $(STAMP)
 

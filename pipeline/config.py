@@ -66,9 +66,7 @@ class DriveConfig:
 
 @dataclass(frozen=True)
 class RobotCarSynthConfig:
-    runs: dict[str, str] = field(
-        default_factory=lambda: {"day": "2014-12-09-13-21-02", "night": "2014-12-16-18-44-24"}
-    )
+    runs: dict[str, str] = field(default_factory=lambda: {"day": "2014-12-09-13-21-02", "night": "2014-12-16-18-44-24"})
     chunks: int = 6
     frames_per_chunk: int = 30
     camera_hz: float = 16.0  # Bumblebee XB3 rate (formats.md A4)

@@ -14,8 +14,9 @@ ParamsOption = Annotated[
 ]
 SetOption = Annotated[
     Optional[list[str]],
-    typer.Option("--set", help="Override a param, e.g. --set synth.seed=3 (same syntax as dvc exp run -S). "
-                 "Repeatable."),
+    typer.Option(
+        "--set", help="Override a param, e.g. --set synth.seed=3 (same syntax as dvc exp run -S). " "Repeatable."
+    ),
 ]
 
 

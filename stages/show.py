@@ -27,7 +27,8 @@ def _fmt(v) -> str:
 
 def show_metrics(
     directory: Annotated[Path, typer.Option("--dir", help="Folder of metric JSON files (DVC metrics).")] = Path(
-        "metrics"),
+        "metrics"
+    ),
 ) -> None:
     """Print every metrics/*.json (what `make demo` ends with)."""
     files = sorted(directory.glob("*.json"))

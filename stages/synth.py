@@ -16,10 +16,19 @@ def synth(
     profile: Annotated[Optional[str], typer.Option(help="Profile from synth.profiles (tiny, default, ...).")] = None,
     seed: Annotated[Optional[int], typer.Option(help="World seed (default: synth.seed).")] = None,
     workers: Annotated[Optional[int], typer.Option(help="Worker processes (default: synth.workers).")] = None,
-    timings: Annotated[Optional[Path], typer.Option(help="Write render timings here (JSON); kept out of "
-                                                        "OUT so the tree is byte-identical across runs.")] = None,
-    preview: Annotated[bool, typer.Option(help="Also write OUT/preview.png: a contact sheet of day / night / "
-                                                "rain images and depth, read back from the written files.")] = False,
+    timings: Annotated[
+        Optional[Path],
+        typer.Option(
+            help="Write render timings here (JSON); kept out of " "OUT so the tree is byte-identical across runs."
+        ),
+    ] = None,
+    preview: Annotated[
+        bool,
+        typer.Option(
+            help="Also write OUT/preview.png: a contact sheet of day / night / "
+            "rain images and depth, read back from the written files."
+        ),
+    ] = False,
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:
@@ -38,11 +47,15 @@ def synth(
     timing = summary["timing"]
     typer.echo(f"wrote {out} (profile {summary['profile']}, seed {summary['seed']}) in {timing['seconds_total']} s")
     for name, run in rc.items():
-        typer.echo(f"  robotcar {name} [{run['condition']}]: {run['frames']} frames in "
-                   f"{len(run['frames_per_chunk'])} chunks, {run['lidar_scans']} lms_front scans")
+        typer.echo(
+            f"  robotcar {name} [{run['condition']}]: {run['frames']} frames in "
+            f"{len(run['frames_per_chunk'])} chunks, {run['lidar_scans']} lms_front scans"
+        )
     for key, d in sorted(summary["nuscenes"]["scenes"].items()):
-        typer.echo(f"  nuscenes {key}: {d['scenes']} scenes, {d['keyframes']} keyframes, "
-                   f"{d['camera_frames']} CAM_FRONT images")
+        typer.echo(
+            f"  nuscenes {key}: {d['scenes']} scenes, {d['keyframes']} keyframes, "
+            f"{d['camera_frames']} CAM_FRONT images"
+        )
     typer.echo("  seconds per task (one worker): " + json.dumps(timing["seconds_per_task_one_worker"]))
     if timings is not None:
         from pipeline.utils.atomic import atomic_write_text

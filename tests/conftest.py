@@ -23,8 +23,9 @@ def tiny_tree(tmp_path_factory) -> Path:
     from stages.cli import app
 
     out = tmp_path_factory.mktemp("synth") / "tiny"
-    result = CliRunner().invoke(app, ["synth", "--out", str(out), "--profile", "tiny", "--preview",
-                                      "--params", str(PARAMS)])
+    result = CliRunner().invoke(
+        app, ["synth", "--out", str(out), "--profile", "tiny", "--preview", "--params", str(PARAMS)]
+    )
     assert result.exit_code == 0, result.output
     return out
 

@@ -36,8 +36,9 @@ def test_wrong_type_names_the_key():
 
 
 def test_set_overrides_use_dvc_exp_syntax(tmp_path):
-    params = load_params(PARAMS, ["synth.seed=7", "synth.profiles.tiny.render_scale=0.25",
-                                  "synth.world.building_gap_m=[1, 2]"])
+    params = load_params(
+        PARAMS, ["synth.seed=7", "synth.profiles.tiny.render_scale=0.25", "synth.world.building_gap_m=[1, 2]"]
+    )
     assert params.synth.seed == 7
     assert params.synth.profiles["tiny"].render_scale == 0.25
     assert params.synth.world.building_gap_m == (1.0, 2.0)

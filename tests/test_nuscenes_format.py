@@ -86,14 +86,28 @@ def scene_specs() -> list[nf.SceneSpec]:
     lidar_b = (start_b, start_b + 500_000)
     common = dict(location="singapore-onenorth", date_captured="2018-07-24", vehicle="n015")
     return [
-        nf.SceneSpec(name=train_name, description="Straight road, wall ahead", split="train",
-                     condition="day-clear", log_name="n015-2018-07-24-11-22-45+0800",
-                     camera_timestamps_us=cam_a, lidar_timestamps_us=lidar_a,
-                     metadata={"world_seed": 1, "trajectory_id": 0}, **common),
-        nf.SceneSpec(name=val_name, description="Night, after rain, wall ahead", split="val",
-                     condition="night", log_name="n015-2018-07-24-19-00-00+0800",
-                     camera_timestamps_us=cam_b, lidar_timestamps_us=lidar_b,
-                     metadata={"world_seed": 2, "trajectory_id": 1}, **common),
+        nf.SceneSpec(
+            name=train_name,
+            description="Straight road, wall ahead",
+            split="train",
+            condition="day-clear",
+            log_name="n015-2018-07-24-11-22-45+0800",
+            camera_timestamps_us=cam_a,
+            lidar_timestamps_us=lidar_a,
+            metadata={"world_seed": 1, "trajectory_id": 0},
+            **common,
+        ),
+        nf.SceneSpec(
+            name=val_name,
+            description="Night, after rain, wall ahead",
+            split="val",
+            condition="night",
+            log_name="n015-2018-07-24-19-00-00+0800",
+            camera_timestamps_us=cam_b,
+            lidar_timestamps_us=lidar_b,
+            metadata={"world_seed": 2, "trajectory_id": 1},
+            **common,
+        ),
     ]
 
 
@@ -106,8 +120,10 @@ def frames():
         for ts in spec.camera_timestamps_us:
             depth = analytic_depth(ego_pose(ts) @ spec.T_ego_cam, spec.camera_intrinsic)
             cams.append(nf.CameraFrame(ts, ego_pose(ts), image_from_depth(depth), depth))
-        lidars = [nf.LidarFrame(ts, ego_pose(ts), analytic_lidar(ego_pose(ts) @ spec.T_ego_lidar))
-                  for ts in spec.lidar_timestamps_us]
+        lidars = [
+            nf.LidarFrame(ts, ego_pose(ts), analytic_lidar(ego_pose(ts) @ spec.T_ego_lidar))
+            for ts in spec.lidar_timestamps_us
+        ]
         out.append((spec, cams, lidars))
     return out
 
@@ -118,7 +134,7 @@ def write_tree(root: Path, frames, reverse: bool = False) -> dict:
     order = list(reversed(frames)) if reverse else frames
     for spec, cams, lidars in order:
         writer.add_scene(spec)
-        for cam in (reversed(cams) if reverse else cams):
+        for cam in reversed(cams) if reverse else cams:
             writer.write_camera_frame(spec.name, cam)
         for lidar in lidars:
             writer.write_lidar_frame(spec.name, lidar)
@@ -191,8 +207,20 @@ def test_official_splits_and_names():
 
 def test_projection_and_checks(tree):
     result = devkit_projection_check(tree)
-    print("\nprojection check:", {k: result[k] for k in ("median_rel_error", "p90_rel_error", "max_rel_error",
-                                                          "n_points", "n_samples", "n_points_invalid_gt")})
+    print(
+        "\nprojection check:",
+        {
+            k: result[k]
+            for k in (
+                "median_rel_error",
+                "p90_rel_error",
+                "max_rel_error",
+                "n_points",
+                "n_samples",
+                "n_points_invalid_gt",
+            )
+        },
+    )
     assert result["structure_ok"], result
     assert result["verify_setup"] == "devkit"
     assert result["n_samples"] == 4 and result["n_points"] > 1000
@@ -208,7 +236,9 @@ def test_devkit_chain_is_exact_at_subpixel(nusc):
         cam = nusc.get("sample_data", sample["data"]["CAM_FRONT"])
         points, depth, _ = nusc.explorer.map_pointcloud_to_image(sample["data"]["LIDAR_TOP"], cam["token"])
         t_global_cam = ego_pose(cam["timestamp"]) @ nf.default_T_ego_cam()
-        rays = np.stack([(points[0] - k[0, 2]) / k[0, 0], (points[1] - k[1, 2]) / k[1, 1], np.ones(points.shape[1])], -1)
+        rays = np.stack(
+            [(points[0] - k[0, 2]) / k[0, 0], (points[1] - k[1, 2]) / k[1, 1], np.ones(points.shape[1])], -1
+        )
         exact = ray_hit(t_global_cam[:3, 3], rays @ t_global_cam[:3, :3].T)
         assert points.shape[1] > 500 and np.max(np.abs(exact - depth) / exact) < 1e-5
 
@@ -243,7 +273,10 @@ def test_scenes_json_and_depth_files(tree, nusc):
     by_name = {s["name"]: s for s in gt["scenes"]}
     a, b = scene_specs()
     assert by_name[a.name]["split"] == "train" and by_name[b.name]["condition"] == "night"
-    assert by_name[a.name]["n_camera_frames"] == 7 and by_name[a.name]["metadata"] == {"trajectory_id": 0, "world_seed": 1}
+    assert by_name[a.name]["n_camera_frames"] == 7 and by_name[a.name]["metadata"] == {
+        "trajectory_id": 0,
+        "world_seed": 1,
+    }
     for sd in nusc.sample_data:
         if sd["channel"] == "CAM_FRONT":
             d = np.load(tree / nf.depth_filename(sd["token"]))
@@ -285,7 +318,9 @@ def test_writer_rejects_bad_input(tmp_path, frames):
     lifted = cams[0].T_global_ego.copy()
     lifted[2, 3] = 0.5
     with pytest.raises(ValueError, match="z must be 0"):
-        writer.write_camera_frame(spec.name, nf.CameraFrame(cams[0].timestamp_us, lifted, cams[0].image_rgb, cams[0].depth))
+        writer.write_camera_frame(
+            spec.name, nf.CameraFrame(cams[0].timestamp_us, lifted, cams[0].image_rgb, cams[0].depth)
+        )
     with pytest.raises(ValueError, match="not in the plan"):
         writer.write_camera_frame(spec.name, nf.CameraFrame(1, cams[0].T_global_ego, cams[0].image_rgb, cams[0].depth))
     small = nf.CameraFrame(cams[0].timestamp_us, cams[0].T_global_ego, cams[0].image_rgb[:450], cams[0].depth)

@@ -96,9 +96,7 @@ def test_other_opencv_bayer_codes_are_wrong_for_gbrg():
 
 
 def test_lut_write_read_round_trip(tmp_path):
-    u, v = w.radial_distortion_lut(
-        SMALL_W, SMALL_H, SMALL_F, SMALL_F, SMALL_CX, SMALL_CY, BARREL_K1, BARREL_K2
-    )
+    u, v = w.radial_distortion_lut(SMALL_W, SMALL_H, SMALL_F, SMALL_F, SMALL_CX, SMALL_CY, BARREL_K1, BARREL_K2)
     path = w.write_distortion_lut(tmp_path / "cam_distortion_lut.bin", u, v)
     assert path.stat().st_size == 2 * SMALL_W * SMALL_H * 8
     values = np.fromfile(path, dtype="<f8")
@@ -179,9 +177,7 @@ def test_undistort_of_distorted_canvas_recovers_image():
     canvas = smooth_rgb(*maps.canvas_shape).astype(np.float32)
     distorted = w.distort_canvas(canvas, maps)
     assert distorted.shape == (SMALL_H, SMALL_W, 3) and distorted.dtype == np.float32
-    u, v = w.radial_distortion_lut(
-        SMALL_W, SMALL_H, SMALL_F, SMALL_F, SMALL_CX, SMALL_CY, BARREL_K1, BARREL_K2
-    )
+    u, v = w.radial_distortion_lut(SMALL_W, SMALL_H, SMALL_F, SMALL_F, SMALL_CX, SMALL_CY, BARREL_K1, BARREL_K2)
     back = raw.undistort(distorted, u.astype(np.float32), v.astype(np.float32))
     truth = canvas[margin:-margin, margin:-margin]
     inner = (slice(8, -8), slice(8, -8))
@@ -196,15 +192,9 @@ def test_full_chain_png_to_undistorted_rgb(tmp_path):
         SMALL_W, SMALL_H, SMALL_F, SMALL_F, SMALL_CX, SMALL_CY, BARREL_K1, BARREL_K2, margin
     )
     canvas = np.round(smooth_rgb(*maps.canvas_shape, seed=5) * 255).astype(np.uint8)
-    png = w.write_stereo_png(
-        tmp_path / "stereo" / "left" / "1000.png", w.mosaic_gbrg(w.distort_canvas(canvas, maps))
-    )
-    u, v = w.radial_distortion_lut(
-        SMALL_W, SMALL_H, SMALL_F, SMALL_F, SMALL_CX, SMALL_CY, BARREL_K1, BARREL_K2
-    )
-    map_x, map_y = raw.read_distortion_lut(
-        w.write_distortion_lut(tmp_path / "lut.bin", u, v), SMALL_W, SMALL_H
-    )
+    png = w.write_stereo_png(tmp_path / "stereo" / "left" / "1000.png", w.mosaic_gbrg(w.distort_canvas(canvas, maps)))
+    u, v = w.radial_distortion_lut(SMALL_W, SMALL_H, SMALL_F, SMALL_F, SMALL_CX, SMALL_CY, BARREL_K1, BARREL_K2)
+    map_x, map_y = raw.read_distortion_lut(w.write_distortion_lut(tmp_path / "lut.bin", u, v), SMALL_W, SMALL_H)
     stored = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
     assert stored.dtype == np.uint8 and stored.ndim == 2
     rgb = raw.load_stereo_image(png, map_x, map_y)
@@ -349,9 +339,7 @@ def test_ins_write_read_reproduces_poses(tmp_path):
     path = w.write_ins(tmp_path / "gps" / "ins.csv", t, poses, vel)
     header = path.read_text().splitlines()[0].split(",")
     assert (
-        len(header) == 15
-        and header[5:8] == ["northing", "easting", "down"]
-        and header[-3:] == ["roll", "pitch", "yaw"]
+        len(header) == 15 and header[5:8] == ["northing", "easting", "down"] and header[-3:] == ["roll", "pitch", "yaw"]
     )
     ins = raw.read_ins(path)
     np.testing.assert_array_equal(ins.timestamps, t)

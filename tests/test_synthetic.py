@@ -23,8 +23,11 @@ DAY, NIGHT = "2014-12-09-13-21-02", "2014-12-16-18-44-24"
 
 
 def _tree_digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.name != "preview.png"}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != "preview.png"
+    }
 
 
 def test_robotcar_layout_and_counts(tiny_tree, tiny_summary):
@@ -79,8 +82,10 @@ def test_paired_test_chunks_share_poses_and_depth_but_not_training_chunks(tiny_t
     d6, n6 = tsd[tsd[:, 1] == last, 0], tsn[tsn[:, 1] == last, 0]
     for a, b in zip(d6, n6):
         assert np.array_equal(day[a], night[b])
-        assert np.array_equal(np.load(rc / DAY / "synthetic_gt" / "depth" / f"{a}.npy"),
-                              np.load(rc / NIGHT / "synthetic_gt" / "depth" / f"{b}.npy"))
+        assert np.array_equal(
+            np.load(rc / DAY / "synthetic_gt" / "depth" / f"{a}.npy"),
+            np.load(rc / NIGHT / "synthetic_gt" / "depth" / f"{b}.npy"),
+        )
     train_d = np.stack([day[t][:3, 3] for t in tsd[tsd[:, 1] < last, 0]])
     train_n = np.stack([night[t][:3, 3] for t in tsn[tsn[:, 1] < last, 0]])
     assert np.abs(train_d - train_n).max() > 0.3  # different drives before the test chunk (tiny: ~1 s)
@@ -97,8 +102,10 @@ def test_default_plan_drives_training_chunks_elsewhere():
     plan = plan_robotcar(cfg, cfg.selected("default"), cfg.seed)
     day, night = plan.runs
     last = day.frame_chunk.max()
-    gap = [np.linalg.norm(camera_pose(plan, day, a)[:3, 3] - camera_pose(plan, night, b)[:3, 3])
-           for a, b in zip(day.frame_us, night.frame_us)]
+    gap = [
+        np.linalg.norm(camera_pose(plan, day, a)[:3, 3] - camera_pose(plan, night, b)[:3, 3])
+        for a, b in zip(day.frame_us, night.frame_us)
+    ]
     train = np.asarray(gap)[day.frame_chunk < last]
     test = np.asarray(gap)[day.frame_chunk == last]
     assert np.median(train) > 3.0 and test.max() == 0.0
@@ -120,8 +127,9 @@ def test_nuscenes_loads_in_the_official_devkit_with_splits_and_conditions(tiny_t
     sample = nusc.sample[0]
     cam = nusc.get("sample_data", sample["data"]["CAM_FRONT"])
     assert (cam["width"], cam["height"]) == (1600, 900) and cam["is_key_frame"]
-    pts = np.fromfile(tiny_tree / "nuscenes" / nusc.get("sample_data", sample["data"]["LIDAR_TOP"])["filename"],
-                      dtype=np.float32).reshape(-1, 5)
+    pts = np.fromfile(
+        tiny_tree / "nuscenes" / nusc.get("sample_data", sample["data"]["LIDAR_TOP"])["filename"], dtype=np.float32
+    ).reshape(-1, 5)
     assert len(pts) > 1000 and set(np.unique(pts[:, 4])) <= set(range(32))
 
 
@@ -141,8 +149,10 @@ def test_nuscenes_val_scenes_are_paired_across_conditions(tiny_tree):
     series = [sorted(v, key=lambda r: r["timestamp"]) for v in per_scene.values()]
     for a, b in zip(series[0], series[1]):
         assert ego[a["ego_pose_token"]]["translation"] == ego[b["ego_pose_token"]]["translation"]
-        assert np.array_equal(np.load(ns / "synthetic_gt" / "depth" / f"{a['token']}.npy"),
-                              np.load(ns / "synthetic_gt" / "depth" / f"{b['token']}.npy"))
+        assert np.array_equal(
+            np.load(ns / "synthetic_gt" / "depth" / f"{a['token']}.npy"),
+            np.load(ns / "synthetic_gt" / "depth" / f"{b['token']}.npy"),
+        )
 
 
 def test_figures_against_ground_truth(tiny_tree):
@@ -185,7 +195,9 @@ def test_lms_front_scans_agree_with_the_depth_ground_truth(tiny_tree):
     pts = np.concatenate(pts)
     u, v, z = project(pts, model.K)
     ok = (z > 1) & (u >= 0) & (u <= 1279) & (v >= 0) & (v <= 959)
-    gt = np.load(run / "synthetic_gt" / "depth" / f"{t_img}.npy")[np.rint(v[ok]).astype(int), np.rint(u[ok]).astype(int)]
+    gt = np.load(run / "synthetic_gt" / "depth" / f"{t_img}.npy")[
+        np.rint(v[ok]).astype(int), np.rint(u[ok]).astype(int)
+    ]
     rel = np.abs(gt - z[ok])[gt > 0] / gt[gt > 0]
     assert ok.sum() > 500
     assert np.median(rel) < 0.02
@@ -199,8 +211,13 @@ def test_same_seed_gives_byte_identical_trees_whatever_the_worker_count(tiny_tre
 
 
 def test_other_seed_gives_another_world(tmp_path):
-    cfg = load_params(PARAMS, ["synth.profiles.tiny.robotcar.frames_per_chunk=1",
-                               "synth.profiles.tiny.nuscenes.scenes_per_condition={train: 1, val: 0}"]).synth
+    cfg = load_params(
+        PARAMS,
+        [
+            "synth.profiles.tiny.robotcar.frames_per_chunk=1",
+            "synth.profiles.tiny.nuscenes.scenes_per_condition={train: 1, val: 0}",
+        ],
+    ).synth
     a = generate(cfg, tmp_path / "a", "tiny", seed=1, workers=2, progress=False)
     assert a["seed"] == 1
     da = np.load(next((tmp_path / "a" / "robotcar" / DAY / "synthetic_gt" / "depth").glob("*.npy")))
@@ -229,5 +246,5 @@ def test_failure_leaves_nothing_half_written(tmp_path, monkeypatch):
 def test_preview_contact_sheet(tiny_tree):
     sheet = cv2.imread(str(tiny_tree / "preview.png"))
     assert sheet.shape == (3 * 270, 4 * 480, 3)
-    rows = [sheet[i * 270:(i + 1) * 270, :480] for i in range(3)]
+    rows = [sheet[i * 270 : (i + 1) * 270, :480] for i in range(3)]
     assert rows[0].mean() > rows[1].mean() + 20  # day is brighter than night

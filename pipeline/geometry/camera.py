@@ -34,8 +34,13 @@ def transform(t: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ t[:3, :3].T + t[:3, 3]
 
 
-def inverse_warp(source: np.ndarray, depth_target: np.ndarray, k_target: np.ndarray, k_source: np.ndarray,
-                 t_source_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def inverse_warp(
+    source: np.ndarray,
+    depth_target: np.ndarray,
+    k_target: np.ndarray,
+    k_source: np.ndarray,
+    t_source_target: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Synthesise the target view from ``source`` using the target's depth and the relative pose.
 
     Returns ``(warped (H, W, C) float32, valid (H, W) bool)``: valid where the target depth is known
@@ -46,8 +51,14 @@ def inverse_warp(source: np.ndarray, depth_target: np.ndarray, k_target: np.ndar
     u, v, z = project(pts, k_source)
     hs, ws = source.shape[:2]
     valid = (depth_target > 0) & (z > 1e-3) & (u >= 0) & (u <= ws - 1) & (v >= 0) & (v <= hs - 1)
-    warped = cv2.remap(source.astype(np.float32), u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR,
-                       borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    warped = cv2.remap(
+        source.astype(np.float32),
+        u.astype(np.float32),
+        v.astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
     if warped.ndim == 2:
         warped = warped[..., None]
     return warped, valid

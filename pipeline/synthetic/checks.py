@@ -27,13 +27,22 @@ from pipeline.synthetic.generate import SUMMARY_FILE, make_plans
 from pipeline.synthetic.nuscenes_check import devkit_projection_check
 
 
-def warp_error(target: np.ndarray, source: np.ndarray, depth: np.ndarray, k: np.ndarray,
-               t_world_target: np.ndarray, t_world_source: np.ndarray) -> dict:
+def warp_error(
+    target: np.ndarray,
+    source: np.ndarray,
+    depth: np.ndarray,
+    k: np.ndarray,
+    t_world_target: np.ndarray,
+    t_world_source: np.ndarray,
+) -> dict:
     """Mean |I_t - warp(I_s)| over valid pixels, and the unwarped |I_t - I_s| for scale."""
     warped, valid = inverse_warp(source, depth, k, k, se3_inverse(t_world_source) @ t_world_target)
     diff = np.abs(warped - target)[valid]
-    return {"warped_mae": float(diff.mean()), "unwarped_mae": float(np.abs(source - target)[valid].mean()),
-            "valid_fraction": float(valid.mean())}
+    return {
+        "warped_mae": float(diff.mean()),
+        "unwarped_mae": float(np.abs(source - target)[valid].mean()),
+        "valid_fraction": float(valid.mean()),
+    }
 
 
 def _mean_dicts(rows: list[dict]) -> dict:
@@ -67,8 +76,9 @@ def robotcar_checks(root: Path, cfg: SynthConfig, profile: str, seed: int, pairs
             img0 = rc_raw.load_stereo_image(rc / run.name / "stereo" / "left" / f"{t0}.png", map_x, map_y) / 255.0
             img1 = rc_raw.load_stereo_image(rc / run.name / "stereo" / "left" / f"{t1}.png", map_x, map_y) / 255.0
             depth = np.load(rc / run.name / "synthetic_gt" / "depth" / f"{t0}.npy")
-            rows.append(warp_error(img0.astype(np.float32), img1.astype(np.float32), depth, model.K,
-                                   poses[t0], poses[t1]))
+            rows.append(
+                warp_error(img0.astype(np.float32), img1.astype(np.float32), depth, model.K, poses[t0], poses[t1])
+            )
         warp[run.condition] = _mean_dicts(rows)
         errs = []
         for i in idx[:3]:
@@ -77,9 +87,11 @@ def robotcar_checks(root: Path, cfg: SynthConfig, profile: str, seed: int, pairs
             read = rc_raw.load_stereo_image(rc / run.name / "stereo" / "left" / f"{t}.png", map_x, map_y) / 255.0
             render8 = np.round(render * 255.0) / 255.0
             errs.append(np.abs(read - render8)[4:-4, 4:-4].mean())
-        reader[run.condition] = {"mae": round(float(np.mean(errs)), 5),
-                                 "psnr_db": round(float(-10 * np.log10(np.mean(np.square(errs)))), 2),
-                                 "frames": len(errs)}
+        reader[run.condition] = {
+            "mae": round(float(np.mean(errs)), 5),
+            "psnr_db": round(float(-10 * np.log10(np.mean(np.square(errs)))), 2),
+            "frames": len(errs),
+        }
     return {"warp": warp, "reader": reader}
 
 
@@ -89,13 +101,16 @@ def _ns_pose(ego: dict, cs: dict) -> np.ndarray:
         t[:3, :3] = quat_wxyz_to_matrix(rec["rotation"])
         t[:3, 3] = rec["translation"]
         return t
+
     return se3(ego) @ se3(cs)
 
 
 def nuscenes_warp_checks(root: Path, pairs: int) -> dict:
     ns = root / "nuscenes"
-    tables = {name: json.loads((ns / nf.DEFAULT_VERSION / f"{name}.json").read_text())
-              for name in ("sample_data", "ego_pose", "calibrated_sensor", "sample", "scene")}
+    tables = {
+        name: json.loads((ns / nf.DEFAULT_VERSION / f"{name}.json").read_text())
+        for name in ("sample_data", "ego_pose", "calibrated_sensor", "sample", "scene")
+    }
     ego = {r["token"]: r for r in tables["ego_pose"]}
     cs = {r["token"]: r for r in tables["calibrated_sensor"]}
     sd = {r["token"]: r for r in tables["sample_data"]}
@@ -103,8 +118,10 @@ def nuscenes_warp_checks(root: Path, pairs: int) -> dict:
     scenes = {s["name"]: s for s in json.loads((ns / nf.SCENES_JSON).read_text())["scenes"]}
     scene_by_token = {r["token"]: r["name"] for r in tables["scene"]}
     by_condition: dict[str, list[dict]] = {}
-    cams = sorted((r for r in sd.values() if r["filename"].startswith(("samples/CAM_FRONT", "sweeps/CAM_FRONT"))
-                   and r["next"]), key=lambda r: r["timestamp"])
+    cams = sorted(
+        (r for r in sd.values() if r["filename"].startswith(("samples/CAM_FRONT", "sweeps/CAM_FRONT")) and r["next"]),
+        key=lambda r: r["timestamp"],
+    )
     per_condition_targets: dict[str, list[dict]] = {}
     for r in cams:
         info = scenes[scene_by_token[sample_scene[r["sample_token"]]]]
@@ -119,9 +136,16 @@ def nuscenes_warp_checks(root: Path, pairs: int) -> dict:
             img1 = cv2.imread(str(ns / s["filename"]))[..., ::-1] / 255.0
             depth = np.load(ns / nf.depth_filename(r["token"]))
             k = np.asarray(cs[r["calibrated_sensor_token"]]["camera_intrinsic"])
-            out.append(warp_error(img0.astype(np.float32), img1.astype(np.float32), depth, k,
-                                  _ns_pose(ego[r["ego_pose_token"]], cs[r["calibrated_sensor_token"]]),
-                                  _ns_pose(ego[s["ego_pose_token"]], cs[s["calibrated_sensor_token"]])))
+            out.append(
+                warp_error(
+                    img0.astype(np.float32),
+                    img1.astype(np.float32),
+                    depth,
+                    k,
+                    _ns_pose(ego[r["ego_pose_token"]], cs[r["calibrated_sensor_token"]]),
+                    _ns_pose(ego[s["ego_pose_token"]], cs[s["calibrated_sensor_token"]]),
+                )
+            )
         by_condition[condition] = _mean_dicts(out)
     return by_condition
 
@@ -137,6 +161,8 @@ def run_checks(root: Path, pairs: int = 6) -> dict:
         "render_scale": summary["render_scale"],
         "warp_mae": {"robotcar": rc["warp"], "nuscenes": nuscenes_warp_checks(root, pairs)},
         "robotcar_reader_vs_render": rc["reader"],
-        "nuscenes_devkit_projection": {k: devkit[k] for k in ("median_rel_error", "p90_rel_error", "n_points",
-                                                               "n_samples", "structure_ok", "verify_setup")},
+        "nuscenes_devkit_projection": {
+            k: devkit[k]
+            for k in ("median_rel_error", "p90_rel_error", "n_points", "n_samples", "structure_ok", "verify_setup")
+        },
     }

@@ -73,8 +73,14 @@ def _init_worker(state: dict) -> None:
     _STATE.update(state)
 
 
-def generate(cfg: SynthConfig, out: Path, profile_name: str | None = None, seed: int | None = None,
-             workers: int | None = None, progress: bool = True) -> dict:
+def generate(
+    cfg: SynthConfig,
+    out: Path,
+    profile_name: str | None = None,
+    seed: int | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
     """Write ``out/robotcar`` and ``out/nuscenes`` (replacing ``out``); returns the summary dict."""
     profile_name = profile_name or cfg.profile
     seed = cfg.seed if seed is None else seed

@@ -24,8 +24,11 @@ _M3 = np.uint32(0x9E3779B1)
 def hash2(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
     """Integer lattice hash -> float32 in [0, 1). Same inputs always give the same value."""
     s = np.uint32((seed * 0x85EBCA6B) & 0xFFFFFFFF)
-    h = (np.asarray(ix).astype(np.int64).astype(np.uint32) * _M3) ^ (
-        np.asarray(iy).astype(np.int64).astype(np.uint32) * _M2) ^ s
+    h = (
+        (np.asarray(ix).astype(np.int64).astype(np.uint32) * _M3)
+        ^ (np.asarray(iy).astype(np.int64).astype(np.uint32) * _M2)
+        ^ s
+    )
     h ^= h >> np.uint32(15)
     h *= _M1
     h ^= h >> np.uint32(13)
@@ -54,8 +57,7 @@ def value_noise(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     if pad:
         mx = np.concatenate([mx, np.zeros(pad, np.float32)])
         my = np.concatenate([my, np.zeros(pad, np.float32)])
-    out = cv2.remap(_LATTICE, mx.reshape(-1, _ROW), my.reshape(-1, _ROW), cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_WRAP)
+    out = cv2.remap(_LATTICE, mx.reshape(-1, _ROW), my.reshape(-1, _ROW), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     return out.ravel()[:n].reshape(shape)
 
 

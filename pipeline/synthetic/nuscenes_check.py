@@ -189,8 +189,9 @@ def projection_errors(nusc, sample: Mapping, dataroot: Path) -> tuple[np.ndarray
     return rel, int((~valid).sum())
 
 
-def devkit_projection_check(dataroot: str | os.PathLike, version: str = DEFAULT_VERSION,
-                            max_samples: int | None = None) -> dict[str, Any]:
+def devkit_projection_check(
+    dataroot: str | os.PathLike, version: str = DEFAULT_VERSION, max_samples: int | None = None
+) -> dict[str, Any]:
     """Load ``dataroot`` with the official devkit and cross-check it (see the module docstring).
 
     Returns a JSON-able dict: ``median_rel_error``, ``p90_rel_error``, ``max_rel_error``, ``n_points``
@@ -224,12 +225,14 @@ def devkit_projection_check(dataroot: str | os.PathLike, version: str = DEFAULT_
         rel, invalid = _quiet(projection_errors, nusc, s, root)
         n_invalid += invalid
         all_rel.append(rel)
-        per_sample.append({
-            "sample_token": s["token"],
-            "scene": scene_name[s["scene_token"]],
-            "n_points": int(rel.size),
-            "median_rel_error": float(np.median(rel)) if rel.size else None,
-        })
+        per_sample.append(
+            {
+                "sample_token": s["token"],
+                "scene": scene_name[s["scene_token"]],
+                "n_points": int(rel.size),
+                "median_rel_error": float(np.median(rel)) if rel.size else None,
+            }
+        )
     rel = np.concatenate(all_rel) if all_rel else np.zeros(0)
     stat = (lambda f: float(f(rel))) if rel.size else (lambda f: None)
     return {

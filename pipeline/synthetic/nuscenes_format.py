@@ -115,8 +115,19 @@ DEFAULT_MAP_MASK_SIZE_PX = 100  # 10 m x 10 m at the devkit's 0.1 m/px (B2)
 MAP_FOREGROUND = 255
 
 TABLE_NAMES = (
-    "category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor", "ego_pose",
-    "log", "scene", "sample", "sample_data", "sample_annotation", "map",
+    "category",
+    "attribute",
+    "visibility",
+    "instance",
+    "sensor",
+    "calibrated_sensor",
+    "ego_pose",
+    "log",
+    "scene",
+    "sample",
+    "sample_data",
+    "sample_annotation",
+    "map",
 )
 SCENE_TABLES = ("scene", "log", "sample", "sample_data", "ego_pose", "calibrated_sensor")
 GT_DIR = "synthetic_gt"
@@ -323,10 +334,14 @@ def map_filename(map_token: str) -> str:
 def encode_jpeg(image_rgb: np.ndarray) -> bytes:
     """JPEG bytes of an RGB uint8 image at fixed quality, baseline, 4:2:0 (deterministic)."""
     params = [
-        cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY,
-        cv2.IMWRITE_JPEG_PROGRESSIVE, 0,
-        cv2.IMWRITE_JPEG_OPTIMIZE, 0,
-        cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420,
+        cv2.IMWRITE_JPEG_QUALITY,
+        JPEG_QUALITY,
+        cv2.IMWRITE_JPEG_PROGRESSIVE,
+        0,
+        cv2.IMWRITE_JPEG_OPTIMIZE,
+        0,
+        cv2.IMWRITE_JPEG_SAMPLING_FACTOR,
+        cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420,
     ]
     ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(image_rgb[..., ::-1]), params)
     if not ok:
@@ -569,8 +584,9 @@ class NuScenesWriter:
     Images, point clouds and depth maps go to disk at once; only poses are kept in memory.
     """
 
-    def __init__(self, root: str | os.PathLike, version: str = DEFAULT_VERSION,
-                 map_masks: Mapping[str, np.ndarray] | None = None) -> None:
+    def __init__(
+        self, root: str | os.PathLike, version: str = DEFAULT_VERSION, map_masks: Mapping[str, np.ndarray] | None = None
+    ) -> None:
         self.root = Path(root)
         self.version = version
         self.map_masks = dict(map_masks or {})
@@ -681,8 +697,12 @@ class NuScenesWriter:
         return {name: len(tables[name]) for name in TABLE_NAMES}
 
 
-def scene_part(spec: SceneSpec, plan: ScenePlan, camera_poses: Mapping[int, tuple[list, list]],
-               lidar_poses: Mapping[int, tuple[list, list]]) -> dict:
+def scene_part(
+    spec: SceneSpec,
+    plan: ScenePlan,
+    camera_poses: Mapping[int, tuple[list, list]],
+    lidar_poses: Mapping[int, tuple[list, list]],
+) -> dict:
     """All rows one scene contributes (scene, log, sample, sample_data, ego_pose, calibrated_sensor)
     plus its ``scenes.json`` entry. Pure: the same inputs give the same dict."""
     n = len(plan.sample_tokens)
@@ -701,25 +721,35 @@ def scene_part(spec: SceneSpec, plan: ScenePlan, camera_poses: Mapping[int, tupl
         for i, (tok, ts, (prev, nxt)) in enumerate(zip(tokens, timestamps, _chain(tokens))):
             is_key = key_of(i)
             is_cam = channel == CAM_CHANNEL
-            sample_data.append({
-                "token": tok,
-                "sample_token": plan.sample_tokens[sample_of(i)],
-                "ego_pose_token": tok,
-                "calibrated_sensor_token": cs_token,
-                "timestamp": ts,
-                "fileformat": "jpg" if is_cam else "pcd",
-                "is_key_frame": is_key,
-                "height": IMAGE_HEIGHT if is_cam else 0,
-                "width": IMAGE_WIDTH if is_cam else 0,
-                "filename": camera_filename(spec.log_name, ts, is_key) if is_cam else lidar_filename(spec.log_name, ts),
-                "prev": prev,
-                "next": nxt,
-            })
+            sample_data.append(
+                {
+                    "token": tok,
+                    "sample_token": plan.sample_tokens[sample_of(i)],
+                    "ego_pose_token": tok,
+                    "calibrated_sensor_token": cs_token,
+                    "timestamp": ts,
+                    "fileformat": "jpg" if is_cam else "pcd",
+                    "is_key_frame": is_key,
+                    "height": IMAGE_HEIGHT if is_cam else 0,
+                    "width": IMAGE_WIDTH if is_cam else 0,
+                    "filename": camera_filename(spec.log_name, ts, is_key)
+                    if is_cam
+                    else lidar_filename(spec.log_name, ts),
+                    "prev": prev,
+                    "next": nxt,
+                }
+            )
             translation, rotation = poses[ts]
             ego_poses.append({"token": tok, "timestamp": ts, "rotation": rotation, "translation": translation})
 
-    add(CAM_CHANNEL, plan.camera_timestamps_us, camera_poses, cam_cs["token"],
-        lambda i: plan.camera_sample_index[i], lambda i: i in keyframes)
+    add(
+        CAM_CHANNEL,
+        plan.camera_timestamps_us,
+        camera_poses,
+        cam_cs["token"],
+        lambda i: plan.camera_sample_index[i],
+        lambda i: i in keyframes,
+    )
     add(LIDAR_CHANNEL, plan.sample_timestamps_us, lidar_poses, lidar_cs["token"], lambda i: i, lambda i: True)
 
     scene = {

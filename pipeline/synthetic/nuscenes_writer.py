@@ -60,24 +60,39 @@ def plan_nuscenes(cfg: SynthConfig, profile: SynthProfile, seed: int) -> NuScene
                 # Val scenes of the same index share world and drive (paired across conditions).
                 drive_id = f"{split}-{i}" if split == "val" else f"{split}-{condition}-{i}"
                 if drive_id not in worlds:
-                    worlds[drive_id] = build_world(cfg.world, stable_seed(seed, "nuscenes", drive_id, "world"),
-                                                   (0.0, length + 40.0))
+                    worlds[drive_id] = build_world(
+                        cfg.world, stable_seed(seed, "nuscenes", drive_id, "world"), (0.0, length + 40.0)
+                    )
                 rng = np.random.default_rng(stable_seed(seed, "nuscenes", drive_id, "drive"))
-                drive = DriveSpec(x_at_tau0=20.0, tau_start=-1.0, tau_end=duration + 1.0,
-                                  lane_offset=cfg.drive.lane_offset_m, speed_range=cfg.drive.speed_mps,
-                                  speed_period=cfg.drive.speed_period_s,
-                                  speed_phase=float(rng.uniform(0, 2 * np.pi)), yaw_wobble=cfg.drive.yaw_wobble_rad,
-                                  pitch_wobble=cfg.drive.pitch_wobble_rad, wobble_phase=float(rng.uniform(0, 2 * np.pi)))
+                drive = DriveSpec(
+                    x_at_tau0=20.0,
+                    tau_start=-1.0,
+                    tau_end=duration + 1.0,
+                    lane_offset=cfg.drive.lane_offset_m,
+                    speed_range=cfg.drive.speed_mps,
+                    speed_period=cfg.drive.speed_period_s,
+                    speed_phase=float(rng.uniform(0, 2 * np.pi)),
+                    yaw_wobble=cfg.drive.yaw_wobble_rad,
+                    pitch_wobble=cfg.drive.pitch_wobble_rad,
+                    wobble_phase=float(rng.uniform(0, 2 * np.pi)),
+                )
                 name = names[c_index * per_condition + i]
                 hour = START_HOUR[condition]
                 start_us = _EPOCH_US + (hour * 3600 + 97 * (c_index * per_condition + i)) * 1_000_000
-                cam, lidar = nf.plan_timestamps(start_us, ns.keyframes_per_scene, camera_hz=ns.camera_hz,
-                                                lidar_offset_us=-ns.camera_offset_us)
+                cam, lidar = nf.plan_timestamps(
+                    start_us, ns.keyframes_per_scene, camera_hz=ns.camera_hz, lidar_offset_us=-ns.camera_offset_us
+                )
                 lead = tuple(int(start_us - round(k * 1e6 / ns.camera_hz)) for k in range(_LEAD_SWEEPS, 0, -1))
                 spec = nf.SceneSpec(
-                    name=name, description=DESCRIPTIONS[condition], location=LOCATION,
-                    log_name=f"n015-2018-07-31-{hour:02d}-{s_index:02d}-{i:02d}-0400", date_captured="2018-07-31",
-                    split=split, condition=condition, camera_timestamps_us=lead + cam, lidar_timestamps_us=lidar,
+                    name=name,
+                    description=DESCRIPTIONS[condition],
+                    location=LOCATION,
+                    log_name=f"n015-2018-07-31-{hour:02d}-{s_index:02d}-{i:02d}-0400",
+                    date_captured="2018-07-31",
+                    split=split,
+                    condition=condition,
+                    camera_timestamps_us=lead + cam,
+                    lidar_timestamps_us=lidar,
                     metadata={"drive_id": drive_id, "world_seed": worlds[drive_id].seed, "paired": split == "val"},
                 )
                 scenes.append(ScenePlanEntry(spec, drive_id, drive, start_us))
@@ -90,9 +105,17 @@ def render_camera(plan: NuScenesPlan, entry: ScenePlanEntry, t_us: int):
     tau = (t_us - entry.start_us) / 1e6
     t_global_ego = Drive(world.road, entry.drive).ego_pose(tau)
     spec = entry.spec
-    r = render_view(world.scene_at(tau), spec.camera_intrinsic, t_global_ego @ spec.T_ego_cam, nf.IMAGE_WIDTH,
-                    nf.IMAGE_HEIGHT, spec.condition, stable_seed(plan.seed, spec.name, t_us), t_global_ego,
-                    plan.profile.render_scale)
+    r = render_view(
+        world.scene_at(tau),
+        spec.camera_intrinsic,
+        t_global_ego @ spec.T_ego_cam,
+        nf.IMAGE_WIDTH,
+        nf.IMAGE_HEIGHT,
+        spec.condition,
+        stable_seed(plan.seed, spec.name, t_us),
+        t_global_ego,
+        plan.profile.render_scale,
+    )
     return r.rgb, r.depth, t_global_ego
 
 
@@ -106,15 +129,20 @@ def write_scene(root: Path, plan: NuScenesPlan, scene_index: int) -> int:
     writer.add_scene(spec)
     for t_us in spec.camera_timestamps_us:
         rgb, depth, t_global_ego = render_camera(plan, entry, t_us)
-        writer.write_camera_frame(spec.name, nf.CameraFrame(t_us, t_global_ego,
-                                                            np.round(rgb * 255).astype(np.uint8), depth))
+        writer.write_camera_frame(
+            spec.name, nf.CameraFrame(t_us, t_global_ego, np.round(rgb * 255).astype(np.uint8), depth)
+        )
     dirs, ring = nf.hdl32e_beam_directions(plan.profile.nuscenes.lidar_azimuth_steps)
     for t_us in spec.lidar_timestamps_us:
         tau = (t_us - entry.start_us) / 1e6
         t_global_ego = drive.ego_pose(tau)
         t_global_lidar = t_global_ego @ spec.T_ego_lidar
-        rng, refl = cast_lidar(world.scene_at(tau), t_global_lidar[:3, 3], dirs @ t_global_lidar[:3, :3].T,
-                               plan.profile.nuscenes.lidar_max_range_m)
+        rng, refl = cast_lidar(
+            world.scene_at(tau),
+            t_global_lidar[:3, 3],
+            dirs @ t_global_lidar[:3, :3].T,
+            plan.profile.nuscenes.lidar_max_range_m,
+        )
         ok = np.isfinite(rng)
         points = np.concatenate([dirs[ok] * rng[ok, None], 255.0 * refl[ok, None], ring[ok, None]], 1)
         writer.write_lidar_frame(spec.name, nf.LidarFrame(t_us, t_global_ego, points.astype(np.float32)))

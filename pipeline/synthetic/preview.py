@@ -48,8 +48,13 @@ def _nuscenes_cells(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         if info["split"] != "val" or cond in cells:
             continue
         scene_token = [t for t, s in scene_rows.items() if s["name"] == name][0]
-        cams = [r for r in sd if r["is_key_frame"] and r["filename"].startswith("samples/CAM_FRONT")
-                and samples[r["sample_token"]]["scene_token"] == scene_token]
+        cams = [
+            r
+            for r in sd
+            if r["is_key_frame"]
+            and r["filename"].startswith("samples/CAM_FRONT")
+            and samples[r["sample_token"]]["scene_token"] == scene_token
+        ]
         cams.sort(key=lambda r: r["timestamp"])
         row = cams[len(cams) // 2]
         img = cv2.imread(str(ns / row["filename"]), cv2.IMREAD_COLOR)

@@ -30,8 +30,12 @@ class Hits:
 
 
 def _new_hits(shape) -> Hits:
-    return Hits(np.full(shape, np.inf, np.float32), np.zeros(shape, np.int8), np.zeros(shape, np.int32),
-                np.zeros(shape, np.int8))
+    return Hits(
+        np.full(shape, np.inf, np.float32),
+        np.zeros(shape, np.int8),
+        np.zeros(shape, np.int32),
+        np.zeros(shape, np.int8),
+    )
 
 
 def intersect_ground(scene: Scene, origin: np.ndarray, dirs: np.ndarray, hits: Hits) -> None:
@@ -101,8 +105,7 @@ def box_hit(centre, yaw, half, origin: np.ndarray, dirs: np.ndarray):
     return _box_slab(o_local, d_local, half)
 
 
-def intersect_box(scene_boxes, j: int, origin: np.ndarray, dirs: np.ndarray, hits: Hits,
-                  t_min=None) -> None:
+def intersect_box(scene_boxes, j: int, origin: np.ndarray, dirs: np.ndarray, hits: Hits, t_min=None) -> None:
     """Intersect rays ``dirs`` (any shape (...,3)) with box ``j``; update ``hits`` in place."""
     t, ok, face = box_hit(scene_boxes.centre[j], scene_boxes.yaw[j], scene_boxes.half[j], origin, dirs)
     better = ok & (t < hits.t)
@@ -140,8 +143,16 @@ def _box_corners(boxes) -> np.ndarray:
     return np.stack([wx, wy, local[..., 2]], -1) + boxes.centre[:, None, :]
 
 
-def _screen_rects(corners: np.ndarray, t_cam_world: np.ndarray, k: np.ndarray, width: int, height: int,
-                  max_distance: float, origin: np.ndarray, radius: np.ndarray):
+def _screen_rects(
+    corners: np.ndarray,
+    t_cam_world: np.ndarray,
+    k: np.ndarray,
+    width: int,
+    height: int,
+    max_distance: float,
+    origin: np.ndarray,
+    radius: np.ndarray,
+):
     """Pixel rectangles ``(index, x0, x1, y0, y1)`` that contain each visible object's projection."""
     centre_dist = np.linalg.norm(corners.mean(1) - origin, axis=1)
     near = np.flatnonzero(centre_dist - radius <= max_distance)
@@ -174,9 +185,17 @@ def camera_rays(k: np.ndarray, t_world_cam: np.ndarray, width: int, height: int)
     return (d_cam @ t_world_cam[:3, :3].T).astype(np.float32)
 
 
-def trace_camera(scene: Scene, k: np.ndarray, t_world_cam: np.ndarray, width: int, height: int,
-                 max_distance: float, include_ground: bool = True, t_min: np.ndarray | None = None,
-                 mirrored: bool = False) -> tuple[np.ndarray, Hits]:
+def trace_camera(
+    scene: Scene,
+    k: np.ndarray,
+    t_world_cam: np.ndarray,
+    width: int,
+    height: int,
+    max_distance: float,
+    include_ground: bool = True,
+    t_min: np.ndarray | None = None,
+    mirrored: bool = False,
+) -> tuple[np.ndarray, Hits]:
     """Cast one ray per pixel; returns (ray directions (H,W,3), hits).
 
     ``mirrored`` traces the scene reflected in the road plane (for wet-road reflections); then only
@@ -193,22 +212,22 @@ def trace_camera(scene: Scene, k: np.ndarray, t_world_cam: np.ndarray, width: in
     if len(boxes):
         corners = _box_corners(boxes)
         radius = np.linalg.norm(boxes.half, axis=1)
-        for j, x0, x1, y0, y1 in _screen_rects(corners, t_cam_world, k, width, height, max_distance, origin,
-                                               radius):
-            sub = Hits(hits.t[y0:y1, x0:x1], hits.kind[y0:y1, x0:x1], hits.index[y0:y1, x0:x1],
-                       hits.face[y0:y1, x0:x1])
-            intersect_box(boxes, j, origin, dirs[y0:y1, x0:x1], sub,
-                          None if t_min is None else t_min[y0:y1, x0:x1])
+        for j, x0, x1, y0, y1 in _screen_rects(corners, t_cam_world, k, width, height, max_distance, origin, radius):
+            sub = Hits(hits.t[y0:y1, x0:x1], hits.kind[y0:y1, x0:x1], hits.index[y0:y1, x0:x1], hits.face[y0:y1, x0:x1])
+            intersect_box(boxes, j, origin, dirs[y0:y1, x0:x1], sub, None if t_min is None else t_min[y0:y1, x0:x1])
     if len(spheres):
         r = spheres.radius[:, None, None]
-        cube = spheres.centre[:, None, :] + r * np.array(
-            [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], np.float64)[None]
-        for k_, x0, x1, y0, y1 in _screen_rects(cube, t_cam_world, k, width, height, max_distance, origin,
-                                                spheres.radius * 1.8):
-            sub = Hits(hits.t[y0:y1, x0:x1], hits.kind[y0:y1, x0:x1], hits.index[y0:y1, x0:x1],
-                       hits.face[y0:y1, x0:x1])
-            intersect_sphere(spheres, k_, origin, dirs[y0:y1, x0:x1], sub,
-                             None if t_min is None else t_min[y0:y1, x0:x1])
+        cube = (
+            spheres.centre[:, None, :]
+            + r * np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], np.float64)[None]
+        )
+        for k_, x0, x1, y0, y1 in _screen_rects(
+            cube, t_cam_world, k, width, height, max_distance, origin, spheres.radius * 1.8
+        ):
+            sub = Hits(hits.t[y0:y1, x0:x1], hits.kind[y0:y1, x0:x1], hits.index[y0:y1, x0:x1], hits.face[y0:y1, x0:x1])
+            intersect_sphere(
+                spheres, k_, origin, dirs[y0:y1, x0:x1], sub, None if t_min is None else t_min[y0:y1, x0:x1]
+            )
     far = hits.t > max_distance
     hits.t[far] = np.inf
     hits.kind[far] = SKY

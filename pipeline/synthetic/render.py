@@ -160,10 +160,8 @@ def _upsample_depth(depth: np.ndarray, width: int, height: int) -> np.ndarray:
     disp = np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0).astype(np.float32)
     lin = cv2.resize(disp, (width, height), interpolation=cv2.INTER_LINEAR)
     near = cv2.resize(disp, (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
-    lo = cv2.resize(cv2.erode(disp, np.ones((3, 3), np.uint8)), (width, height),
-                    interpolation=cv2.INTER_NEAREST_EXACT)
-    hi = cv2.resize(cv2.dilate(disp, np.ones((3, 3), np.uint8)), (width, height),
-                    interpolation=cv2.INTER_NEAREST_EXACT)
+    lo = cv2.resize(cv2.erode(disp, np.ones((3, 3), np.uint8)), (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
+    hi = cv2.resize(cv2.dilate(disp, np.ones((3, 3), np.uint8)), (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
     # Use the interpolated value only where the neighbourhood is one smooth surface.
     smooth = (lo > 0) & (hi - lo <= 0.02 * hi)
     out = np.where(smooth, lin, near)
@@ -176,9 +174,18 @@ class Render:
     depth: np.ndarray  # (H,W) float32 z-depth (m), 0 = no surface (sky)
 
 
-def render_view(scene: W.Scene, k: np.ndarray, t_world_cam: np.ndarray, width: int, height: int,
-                condition: str, frame_seed: int, t_world_ego: np.ndarray | None = None,
-                render_scale: float = 1.0, effects: bool = True) -> Render:
+def render_view(
+    scene: W.Scene,
+    k: np.ndarray,
+    t_world_cam: np.ndarray,
+    width: int,
+    height: int,
+    condition: str,
+    frame_seed: int,
+    t_world_ego: np.ndarray | None = None,
+    render_scale: float = 1.0,
+    effects: bool = True,
+) -> Render:
     """Render one camera view.  ``t_world_cam`` maps camera points (x right, y down, z forward) to
     the world; ``k`` is the native-resolution pinhole matrix of the undistorted image."""
     if condition not in CONDITIONS:
@@ -219,8 +226,9 @@ def _add_reflections(scene, ks, t_world_cam, ws, hs, hits, mask, surf, colour, t
     if not wet.any():
         return colour
     t_min = np.where(wet, hits.t, np.inf).astype(np.float32)
-    dirs, rhits = trace_camera(scene, ks, t_world_cam, ws, hs, MAX_VIEW_DISTANCE_M, include_ground=False,
-                               t_min=t_min, mirrored=True)
+    dirs, rhits = trace_camera(
+        scene, ks, t_world_cam, ws, hs, MAX_VIEW_DISTANCE_M, include_ground=False, t_min=t_min, mirrored=True
+    )
     origin = t_world_cam[:3, 3].astype(np.float32)
     refl = np.zeros((hs, ws, 3), np.float32)
     rmask = wet & (rhits.kind != SKY)
@@ -288,10 +296,17 @@ def _night_effects(img, depth, scene, k, t_world_cam, rng) -> np.ndarray:
         p = np.array([u, v])
         for f, r, tint in zip((0.6, 1.0, 1.4, 1.8), (0.015, 0.035, 0.022, 0.05), tints):
             q = p + (c - p) * f
-            cv2.circle(flare, (int(q[0]), int(q[1])), max(2, int(r * w)), tuple(0.05 * s * np.asarray(tint)), -1,
-                       cv2.LINE_AA)
-        cv2.line(flare, (int(max(0, u - 0.15 * w)), int(v)), (int(min(w - 1, u + 0.15 * w)), int(v)),
-                 (0.15 * s, 0.12 * s, 0.1 * s), max(1, int(0.002 * w)), cv2.LINE_AA)
+            cv2.circle(
+                flare, (int(q[0]), int(q[1])), max(2, int(r * w)), tuple(0.05 * s * np.asarray(tint)), -1, cv2.LINE_AA
+            )
+        cv2.line(
+            flare,
+            (int(max(0, u - 0.15 * w)), int(v)),
+            (int(min(w - 1, u + 0.15 * w)), int(v)),
+            (0.15 * s, 0.12 * s, 0.1 * s),
+            max(1, int(0.002 * w)),
+            cv2.LINE_AA,
+        )
     img = img + cv2.GaussianBlur(flare, (0, 0), max(1.0, w / 600.0))
     # Sensor noise: read noise plus signal-dependent shot noise (high gain at night).
     noise = rng.standard_normal(img.shape, dtype=np.float32)
@@ -339,8 +354,7 @@ def _rain_effects(img, rng) -> np.ndarray:
 _LUMA = np.array([0.3, 0.59, 0.11], np.float32)
 
 
-def cast_lidar_timed(world: W.World, origins: np.ndarray, dirs: np.ndarray, taus: np.ndarray,
-                     max_range: float):
+def cast_lidar_timed(world: W.World, origins: np.ndarray, dirs: np.ndarray, taus: np.ndarray, max_range: float):
     """Like :func:`cast_lidar` for rays taken at different scene times ``taus`` (N,) from per-ray
     ``origins`` (N,3) (a push-broom laser sweeping many scans): moving cars are placed at each ray's
     own time, so every return is exact."""

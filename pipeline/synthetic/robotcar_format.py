@@ -101,9 +101,7 @@ def _check_pose_stack(poses: np.ndarray, n: int, what: str) -> np.ndarray:
     rot = poses[:, :3, :3]
     err = np.abs(rot @ np.swapaxes(rot, 1, 2) - np.eye(3)).max() if n else 0.0
     if not np.all(np.isfinite(poses)) or err > _ROTATION_TOLERANCE or np.any(np.linalg.det(rot) <= 0):
-        raise ValueError(
-            f"expected rigid transforms in {what}, got a non-orthonormal rotation (error {err:.3g})"
-        )
+        raise ValueError(f"expected rigid transforms in {what}, got a non-orthonormal rotation (error {err:.3g})")
     if not np.allclose(poses[:, 3], [0.0, 0.0, 0.0, 1.0]):
         raise ValueError(f"expected last rows 0 0 0 1 in {what}")
     return poses
@@ -204,9 +202,7 @@ def inverse_distortion_maps(
     map_x, map_y = _inverse_maps_unpadded(width, height, fx, fy, cx, cy, k1, k2)
     need = _margin_needed(map_x, map_y, width, height)
     if need > margin:
-        raise ValueError(
-            f"expected margin >= {need} px so every raw pixel samples inside the canvas, got {margin}"
-        )
+        raise ValueError(f"expected margin >= {need} px so every raw pixel samples inside the canvas, got {margin}")
     return InverseDistortionMaps(
         map_x=(map_x + margin).astype(np.float32), map_y=(map_y + margin).astype(np.float32), margin=margin
     )
@@ -230,9 +226,7 @@ def _margin_needed(map_x: np.ndarray, map_y: np.ndarray, width: int, height: int
     return int(np.ceil(over))
 
 
-def required_margin(
-    width: int, height: int, fx: float, fy: float, cx: float, cy: float, k1: float, k2: float
-) -> int:
+def required_margin(width: int, height: int, fx: float, fy: float, cx: float, cy: float, k1: float, k2: float) -> int:
     """Smallest ``margin`` accepted by :func:`inverse_distortion_maps` for this camera."""
     map_x, map_y = _inverse_maps_unpadded(width, height, fx, fy, cx, cy, k1, k2)
     return _margin_needed(map_x, map_y, width, height)
@@ -318,9 +312,7 @@ def write_camera_model(models_dir: PathLike, name: str, fx: float, fy: float, cx
     return _write_bytes(Path(models_dir) / f"{name}.txt", "\n".join(lines).encode("ascii"))
 
 
-def write_extrinsics(
-    path: PathLike, x: float, y: float, z: float, roll: float, pitch: float, yaw: float
-) -> Path:
+def write_extrinsics(path: PathLike, x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> Path:
     """Write ``extrinsics/<sensor>.txt``: one line ``x y z roll pitch yaw`` with single spaces and a final
     newline (metres, radians; sensor -> vehicle for lasers and INS, formats.md A6, C1.5)."""
     return _write_bytes(path, (" ".join(_fmt(a) for a in (x, y, z, roll, pitch, yaw)) + "\n").encode("ascii"))

@@ -99,31 +99,52 @@ def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCa
     v_max = cfg.drive.speed_mps[1]
     history = (tau_last - tau_first + 2 * rc.lidar_margin_s) * v_max + 40.0
     x_test = history  # centre-line abscissa where the test chunk starts (tau = 0)
-    world = build_world(cfg.world, stable_seed(seed, "robotcar", "world"),
-                        (0.0, x_test + (n_test * frame_dt + rc.lidar_margin_s) * v_max + 40.0))
+    world = build_world(
+        cfg.world,
+        stable_seed(seed, "robotcar", "world"),
+        (0.0, x_test + (n_test * frame_dt + rc.lidar_margin_s) * v_max + 40.0),
+    )
     rng = np.random.default_rng(stable_seed(seed, "robotcar", "drive"))
-    shared = dict(x_at_tau0=x_test, tau_start=tau_first - rc.lidar_margin_s - 1.0,
-                  tau_end=tau_last + rc.lidar_margin_s + 1.0, lane_offset=cfg.drive.lane_offset_m,
-                  speed_range=cfg.drive.speed_mps, speed_period=cfg.drive.speed_period_s,
-                  speed_phase=float(rng.uniform(0, 2 * np.pi)), yaw_wobble=cfg.drive.yaw_wobble_rad,
-                  pitch_wobble=cfg.drive.pitch_wobble_rad, wobble_phase=float(rng.uniform(0, 2 * np.pi)))
+    shared = dict(
+        x_at_tau0=x_test,
+        tau_start=tau_first - rc.lidar_margin_s - 1.0,
+        tau_end=tau_last + rc.lidar_margin_s + 1.0,
+        lane_offset=cfg.drive.lane_offset_m,
+        speed_range=cfg.drive.speed_mps,
+        speed_period=cfg.drive.speed_period_s,
+        speed_phase=float(rng.uniform(0, 2 * np.pi)),
+        yaw_wobble=cfg.drive.yaw_wobble_rad,
+        pitch_wobble=cfg.drive.pitch_wobble_rad,
+        wobble_phase=float(rng.uniform(0, 2 * np.pi)),
+    )
     runs = []
     for i, (key, name) in enumerate(rc.runs.items()):
         if key not in RUN_CONDITIONS:
             raise ValueError(f"synth robotcar.runs: unknown run key {key!r}; expected {sorted(RUN_CONDITIONS)}")
         # Training chunks: a run-specific speed history before the shared test chunk.
         stop_at = tau_first + 1.5 * rc.frames_per_chunk * frame_dt if rc.stop_s > 0 else None
-        spec = DriveSpec(**shared, history_offset=HISTORY_SPEED_OFFSET_MPS * (-1) ** i, history_amplitude=3.0, history_phase=float(rng.uniform(0, 2 * np.pi)) + i,
-                         stop_at=stop_at, stop_duration=rc.stop_s)
+        spec = DriveSpec(
+            **shared,
+            history_offset=HISTORY_SPEED_OFFSET_MPS * (-1) ** i,
+            history_amplitude=3.0,
+            history_phase=float(rng.uniform(0, 2 * np.pi)) + i,
+            stop_at=stop_at,
+            stop_duration=rc.stop_s,
+        )
         epoch = run_epoch_us(name)
         t0_us = epoch + int(round((rc.lidar_margin_s + 1.0 - tau_first) * 1e6))
         k = np.arange(n_train + n_test)
         frame_us = t0_us + np.round((tau_first + k * frame_dt) * 1e6).astype(np.int64)
         chunk = np.minimum(k // rc.frames_per_chunk + 1, rc.chunks).astype(np.int64)
-        lidar_us = _regular_times(frame_us[0] - rc.lidar_margin_s * 1e6, frame_us[-1] + rc.lidar_margin_s * 1e6,
-                                  rc.lidar_hz, offset_us=3_217)
-        ins_us = _regular_times(frame_us[0] - (rc.lidar_margin_s + 0.5) * 1e6,
-                                frame_us[-1] + (rc.lidar_margin_s + 0.5) * 1e6, rc.ins_hz, offset_us=1_113)
+        lidar_us = _regular_times(
+            frame_us[0] - rc.lidar_margin_s * 1e6, frame_us[-1] + rc.lidar_margin_s * 1e6, rc.lidar_hz, offset_us=3_217
+        )
+        ins_us = _regular_times(
+            frame_us[0] - (rc.lidar_margin_s + 0.5) * 1e6,
+            frame_us[-1] + (rc.lidar_margin_s + 0.5) * 1e6,
+            rc.ins_hz,
+            offset_us=1_113,
+        )
         runs.append(RunPlan(name, RUN_CONDITIONS[key], spec, t0_us, frame_us, chunk, lidar_us, ins_us))
     return RobotCarPlan(world, tuple(runs), cfg.drive.camera_height_m, profile, seed)
 
@@ -135,8 +156,13 @@ def _regular_times(start_us: float, end_us: float, hz: float, offset_us: int) ->
 
 
 def camera_intrinsics() -> np.ndarray:
-    return np.array([[rf.STEREO_WIDE_LEFT_FX, 0, rf.STEREO_WIDE_LEFT_CX],
-                     [0, rf.STEREO_WIDE_LEFT_FY, rf.STEREO_WIDE_LEFT_CY], [0, 0, 1.0]])
+    return np.array(
+        [
+            [rf.STEREO_WIDE_LEFT_FX, 0, rf.STEREO_WIDE_LEFT_CX],
+            [0, rf.STEREO_WIDE_LEFT_FY, rf.STEREO_WIDE_LEFT_CY],
+            [0, 0, 1.0],
+        ]
+    )
 
 
 def vehicle_pose(plan: RobotCarPlan, run: RunPlan, t_us: int) -> np.ndarray:
@@ -151,8 +177,16 @@ def camera_pose(plan: RobotCarPlan, run: RunPlan, t_us: int) -> np.ndarray:
 
 def distortion_maps(profile: SynthProfile) -> rf.InverseDistortionMaps:
     rc = profile.robotcar
-    args = (rf.STEREO_WIDTH, rf.STEREO_HEIGHT, rf.STEREO_WIDE_LEFT_FX, rf.STEREO_WIDE_LEFT_FY,
-            rf.STEREO_WIDE_LEFT_CX, rf.STEREO_WIDE_LEFT_CY, rc.distortion_k1, rc.distortion_k2)
+    args = (
+        rf.STEREO_WIDTH,
+        rf.STEREO_HEIGHT,
+        rf.STEREO_WIDE_LEFT_FX,
+        rf.STEREO_WIDE_LEFT_FY,
+        rf.STEREO_WIDE_LEFT_CX,
+        rf.STEREO_WIDE_LEFT_CY,
+        rc.distortion_k1,
+        rc.distortion_k2,
+    )
     return rf.inverse_distortion_maps(*args, margin=rf.required_margin(*args) + 2)
 
 
@@ -167,16 +201,25 @@ def render_frame(plan: RobotCarPlan, run: RunPlan, t_us: int, maps: rf.InverseDi
     drive = plan.drive(run)
     t_world_ego = drive.ego_pose(tau)
     t_world_cam = t_world_ego @ t_ego_vehicle(plan.camera_height) @ rf.G_CAMERA_IMAGE_STEREO
-    r = render_view(plan.world.scene_at(tau), k_canvas, t_world_cam, rf.STEREO_WIDTH + 2 * m,
-                    rf.STEREO_HEIGHT + 2 * m, run.condition, stable_seed(plan.seed, run.name, t_us),
-                    t_world_ego, plan.profile.render_scale)
+    r = render_view(
+        plan.world.scene_at(tau),
+        k_canvas,
+        t_world_cam,
+        rf.STEREO_WIDTH + 2 * m,
+        rf.STEREO_HEIGHT + 2 * m,
+        run.condition,
+        stable_seed(plan.seed, run.name, t_us),
+        t_world_ego,
+        plan.profile.render_scale,
+    )
     canvas = np.round(r.rgb * 255.0).astype(np.uint8)
     raw = rf.mosaic_gbrg(rf.distort_canvas(canvas, maps))
     return r.rgb[m:-m, m:-m], r.depth[m:-m, m:-m], raw
 
 
-def write_frame(out: Path, plan: RobotCarPlan, run_index: int, frame_index: int,
-                maps: rf.InverseDistortionMaps) -> None:
+def write_frame(
+    out: Path, plan: RobotCarPlan, run_index: int, frame_index: int, maps: rf.InverseDistortionMaps
+) -> None:
     run = plan.runs[run_index]
     t_us = int(run.frame_us[frame_index])
     _, depth, raw = render_frame(plan, run, t_us, maps)
@@ -199,10 +242,9 @@ def write_lidar(out: Path, plan: RobotCarPlan, run_index: int, scans_per_batch: 
     n_beams = len(beams)
     total = 0
     for start in range(0, len(run.lidar_us), scans_per_batch):
-        times = run.lidar_us[start:start + scans_per_batch]
+        times = run.lidar_us[start : start + scans_per_batch]
         taus = run.tau(times)
-        poses = np.stack([drive.ego_pose(float(t)) @ t_ego_vehicle(plan.camera_height) @ g_vehicle_laser
-                          for t in taus])
+        poses = np.stack([drive.ego_pose(float(t)) @ t_ego_vehicle(plan.camera_height) @ g_vehicle_laser for t in taus])
         dirs = np.einsum("sij,bj->sbi", poses[:, :3, :3], beams).reshape(-1, 3)
         origins = np.repeat(poses[:, :3, 3], n_beams, axis=0)
         rng, refl = cast_lidar_timed(plan.world, origins, dirs, np.repeat(taus, n_beams), LMS_MAX_RANGE_M)
@@ -251,12 +293,28 @@ def _chunk_of(run: RunPlan, t_us: np.ndarray) -> np.ndarray:
 def write_static_files(out: Path, profile: SynthProfile) -> None:
     rc = profile.robotcar
     models = out / "models"
-    rf.write_camera_model(models, rf.STEREO_WIDE_LEFT_NAME, rf.STEREO_WIDE_LEFT_FX, rf.STEREO_WIDE_LEFT_FY,
-                          rf.STEREO_WIDE_LEFT_CX, rf.STEREO_WIDE_LEFT_CY)
-    u, v = rf.radial_distortion_lut(rf.STEREO_WIDTH, rf.STEREO_HEIGHT, rf.STEREO_WIDE_LEFT_FX,
-                                    rf.STEREO_WIDE_LEFT_FY, rf.STEREO_WIDE_LEFT_CX, rf.STEREO_WIDE_LEFT_CY,
-                                    rc.distortion_k1, rc.distortion_k2)
+    rf.write_camera_model(
+        models,
+        rf.STEREO_WIDE_LEFT_NAME,
+        rf.STEREO_WIDE_LEFT_FX,
+        rf.STEREO_WIDE_LEFT_FY,
+        rf.STEREO_WIDE_LEFT_CX,
+        rf.STEREO_WIDE_LEFT_CY,
+    )
+    u, v = rf.radial_distortion_lut(
+        rf.STEREO_WIDTH,
+        rf.STEREO_HEIGHT,
+        rf.STEREO_WIDE_LEFT_FX,
+        rf.STEREO_WIDE_LEFT_FY,
+        rf.STEREO_WIDE_LEFT_CX,
+        rf.STEREO_WIDE_LEFT_CY,
+        rc.distortion_k1,
+        rc.distortion_k2,
+    )
     rf.write_distortion_lut(models / f"{rf.STEREO_WIDE_LEFT_NAME}_distortion_lut.bin", u, v)
-    for name, values in (("stereo", rf.EXTRINSICS_STEREO), ("lms_front", rf.EXTRINSICS_LMS_FRONT),
-                         ("ins", rf.EXTRINSICS_INS)):
+    for name, values in (
+        ("stereo", rf.EXTRINSICS_STEREO),
+        ("lms_front", rf.EXTRINSICS_LMS_FRONT),
+        ("ins", rf.EXTRINSICS_INS),
+    ):
         rf.write_extrinsics(out / "extrinsics" / f"{name}.txt", *values)

@@ -53,7 +53,8 @@ def _ground_albedo(scene, p, material, seed):
     slab = 1.25
     cx, cy = np.floor(x / slab), np.floor(y / slab)
     joint = (np.minimum(_frac(x / slab), 1 - _frac(x / slab)) < 0.025) | (
-        np.minimum(_frac(y / slab), 1 - _frac(y / slab)) < 0.025)
+        np.minimum(_frac(y / slab), 1 - _frac(y / slab)) < 0.025
+    )
     pv = 0.50 + 0.10 * (cell_random(cx, cy, seed + 5) - 0.5) + 0.12 * (fbm(x * 4, y * 4, seed + 6, 3) - 0.5)
     pv = np.where(joint, pv * 0.6, pv)
     pavement = np.stack([pv, pv * 0.98, pv * 0.94], -1)
@@ -62,15 +63,16 @@ def _ground_albedo(scene, p, material, seed):
     beyond = ad > road.half_width + road.pavement_width
     kerb_g = 0.60 + 0.12 * (fbm((x + y) * 3.0, p[:, 2] * 8.0, seed + 8, 3) - 0.5)
     kerb = np.stack([kerb_g, kerb_g, kerb_g * 0.97], -1)
-    alb[:] = np.where((material == W.ASPHALT)[:, None], asphalt,
-                      np.where((material == W.KERB)[:, None], kerb,
-                               np.where(beyond[:, None], verge, pavement)))
+    alb[:] = np.where(
+        (material == W.ASPHALT)[:, None],
+        asphalt,
+        np.where((material == W.KERB)[:, None], kerb, np.where(beyond[:, None], verge, pavement)),
+    )
     return alb, d
 
 
 def _facade_albedo(boxes, idx, face, uv, local_z_from_bottom):
     """Facades with floors of windows, doors and shop fronts; roofs dark."""
-    n = len(idx)
     colour = boxes.colour[idx]
     params = boxes.params[idx]
     seed = boxes.seed[idx]
@@ -91,14 +93,14 @@ def _facade_albedo(boxes, idx, face, uv, local_z_from_bottom):
     win = interior & (np.abs(fu - 0.5) < ratio) & (fv > 0.32) & (fv < 0.84) & (iy >= 1)
     shop = interior & (style > 0.7) & (iy == 0) & (np.abs(fu - 0.5) < 0.42) & (fv > 0.12) & (fv < 0.78)
     door = interior & (iy == 0) & (cell_random(ix, iy, 14) < 0.25) & (np.abs(fu - 0.5) < 0.16) & (fv < 0.7)
-    frame = (win | shop) & ((np.abs(np.abs(fu - 0.5) - ratio) < 0.035 / win_w * 2) | (np.abs(fv - 0.32) < 0.02)
-                            | (np.abs(fv - 0.84) < 0.02))
+    frame = (win | shop) & (
+        (np.abs(np.abs(fu - 0.5) - ratio) < 0.035 / win_w * 2) | (np.abs(fv - 0.32) < 0.02) | (np.abs(fv - 0.84) < 0.02)
+    )
     glass = 0.08 + 0.14 * cell_random(ix, iy + 1000 * (face % 2), 15)
     glass_rgb = np.stack([glass, glass * 1.05, glass * 1.18], -1)
     alb = np.where((win | shop)[:, None], glass_rgb, alb)
     alb = np.where(frame[:, None], 0.82, alb)
-    alb = np.where(door[:, None], np.array([0.30, 0.18, 0.10], np.float32) * (0.8 + 0.4 * plaster[:, None] - 0.3),
-                   alb)
+    alb = np.where(door[:, None], np.array([0.30, 0.18, 0.10], np.float32) * (0.8 + 0.4 * plaster[:, None] - 0.3), alb)
     roof = face == 5
     rg = 0.22 + 0.1 * (fbm(uv[:, 0] * 2, uv[:, 1] * 2, 16, 3) - 0.5)
     alb = np.where(roof[:, None], np.stack([rg, rg, rg], -1), alb)
@@ -176,8 +178,9 @@ def surfaces(scene, points: np.ndarray, hits: Hits, mask: np.ndarray, mirrored: 
         glass = mat == W.CAR_GLASS
         if glass.any():
             roof = f[glass] == 5
-            gl = np.where(roof[:, None], col[glass], np.array([0.07, 0.08, 0.10], np.float32)
-                          + 0.05 * tex[glass][:, None])
+            gl = np.where(
+                roof[:, None], col[glass], np.array([0.07, 0.08, 0.10], np.float32) + 0.05 * tex[glass][:, None]
+            )
             alb[glass] = gl
         tyre = mat == W.TYRE
         alb[tyre] = (0.05 + 0.04 * tex[tyre])[:, None]
@@ -197,8 +200,12 @@ def surfaces(scene, points: np.ndarray, hits: Hits, mask: np.ndarray, mirrored: 
             lamp_v = (lz[body] > 0.0) & (lz[body] < 0.18)
             on = lamp_u & lamp_v
             front = f[body] == 1
-            cl = np.where(front[:, None], np.array([1.0, 0.97, 0.9], np.float32),
-                          np.array([0.9, 0.05, 0.03], np.float32)) * on[:, None]
+            cl = (
+                np.where(
+                    front[:, None], np.array([1.0, 0.97, 0.9], np.float32), np.array([0.9, 0.05, 0.03], np.float32)
+                )
+                * on[:, None]
+            )
             tmp = np.zeros((len(j), 3), np.float32)
             tmp[body] = cl
             car_light[b] = tmp

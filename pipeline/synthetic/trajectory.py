@@ -49,8 +49,13 @@ def speed_profile(spec: DriveSpec, tau: np.ndarray) -> np.ndarray:
         # Fades out over the last HISTORY_FADE_S before tau = 0: drives that differ here share the rest.
         before = 1.0 - np.clip((tau + HISTORY_FADE_S) / HISTORY_FADE_S, 0.0, 1.0)
         before = before * before * (3 - 2 * before)
-        v = v + spec.history_offset * before + spec.history_amplitude * np.sin(2 * np.pi * tau / (0.63 * spec.speed_period)
-                                                + spec.history_phase) * before
+        v = (
+            v
+            + spec.history_offset * before
+            + spec.history_amplitude
+            * np.sin(2 * np.pi * tau / (0.63 * spec.speed_period) + spec.history_phase)
+            * before
+        )
         v = np.clip(v, lo, hi)
     if spec.stop_at is not None and spec.stop_duration > 0:
         ramp = 1.5  # seconds to brake / pull away (smooth)
@@ -75,8 +80,9 @@ class Drive:
         tau_pos = np.arange(n_pos + 1) * _DT
         tau_neg = -np.arange(n_neg + 1) * _DT
         self._tau = np.concatenate([tau_neg[:0:-1], tau_pos])
-        self._s = np.concatenate([_cumulative(speed_profile(spec, tau_neg), -_DT)[:0:-1],
-                                  _cumulative(speed_profile(spec, tau_pos), _DT)])
+        self._s = np.concatenate(
+            [_cumulative(speed_profile(spec, tau_neg), -_DT)[:0:-1], _cumulative(speed_profile(spec, tau_pos), _DT)]
+        )
         # Arc-length table of the centre line, on a grid fixed by the spec (not by the speeds).
         lo, hi = spec.speed_range
         n_x = int(np.ceil(((spec.tau_end - spec.tau_start + 4.0) * hi + 40.0) / _ARC_STEP))

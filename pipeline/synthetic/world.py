@@ -165,9 +165,16 @@ class World:
 
 
 def _empty_boxes() -> Boxes:
-    return Boxes(np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int32),
-                 np.zeros((0, 3), np.float32), np.zeros((0, 4), np.float32), np.zeros(0, np.int64),
-                 np.zeros(0, np.float32))
+    return Boxes(
+        np.zeros((0, 3)),
+        np.zeros(0),
+        np.zeros((0, 3)),
+        np.zeros(0, np.int32),
+        np.zeros((0, 3), np.float32),
+        np.zeros((0, 4), np.float32),
+        np.zeros(0, np.int64),
+        np.zeros(0, np.float32),
+    )
 
 
 class _BoxList:
@@ -181,14 +188,21 @@ class _BoxList:
         if not self.rows:
             return _empty_boxes()
         cols = list(zip(*self.rows))
-        return Boxes(np.asarray(cols[0], np.float64), np.asarray(cols[1], np.float64),
-                     np.asarray(cols[2], np.float64), np.asarray(cols[3], np.int32),
-                     np.asarray(cols[4], np.float32), np.asarray(cols[5], np.float32),
-                     np.asarray(cols[6], np.int64), np.asarray(cols[7], np.float32))
+        return Boxes(
+            np.asarray(cols[0], np.float64),
+            np.asarray(cols[1], np.float64),
+            np.asarray(cols[2], np.float64),
+            np.asarray(cols[3], np.int32),
+            np.asarray(cols[4], np.float32),
+            np.asarray(cols[5], np.float32),
+            np.asarray(cols[6], np.int64),
+            np.asarray(cols[7], np.float32),
+        )
 
 
-def _add_car(boxes: _BoxList, road: Road, x: float, d: float, yaw_offset: float, colour, seed: int,
-             emissive: float = 0.0) -> None:
+def _add_car(
+    boxes: _BoxList, road: Road, x: float, d: float, yaw_offset: float, colour, seed: int, emissive: float = 0.0
+) -> None:
     px, py = road.place(x, d)
     yaw = float(road.heading(x)) + yaw_offset
     c, s = np.cos(yaw), np.sin(yaw)
@@ -198,11 +212,29 @@ def _add_car(boxes: _BoxList, road: Road, x: float, d: float, yaw_offset: float,
 
 
 _FACADE_PALETTE = np.array(
-    [[0.55, 0.30, 0.22], [0.72, 0.64, 0.50], [0.60, 0.60, 0.58], [0.80, 0.78, 0.72], [0.45, 0.40, 0.36],
-     [0.66, 0.52, 0.38], [0.35, 0.38, 0.42]], np.float32)
+    [
+        [0.55, 0.30, 0.22],
+        [0.72, 0.64, 0.50],
+        [0.60, 0.60, 0.58],
+        [0.80, 0.78, 0.72],
+        [0.45, 0.40, 0.36],
+        [0.66, 0.52, 0.38],
+        [0.35, 0.38, 0.42],
+    ],
+    np.float32,
+)
 _CAR_PALETTE = np.array(
-    [[0.70, 0.05, 0.05], [0.05, 0.15, 0.55], [0.85, 0.85, 0.85], [0.08, 0.08, 0.08], [0.45, 0.47, 0.50],
-     [0.10, 0.35, 0.15], [0.80, 0.60, 0.10]], np.float32)
+    [
+        [0.70, 0.05, 0.05],
+        [0.05, 0.15, 0.55],
+        [0.85, 0.85, 0.85],
+        [0.08, 0.08, 0.08],
+        [0.45, 0.47, 0.50],
+        [0.10, 0.35, 0.15],
+        [0.80, 0.60, 0.10],
+    ],
+    np.float32,
+)
 
 
 def build_world(cfg: WorldConfig, seed: int, x_range: tuple[float, float]) -> World:
@@ -234,17 +266,29 @@ def build_world(cfg: WorldConfig, seed: int, x_range: tuple[float, float]) -> Wo
             px, py = road.place(xc, d)
             colour = _FACADE_PALETTE[rng.integers(len(_FACADE_PALETTE))] * rng.uniform(0.85, 1.1)
             floor_h, window_w = rng.uniform(2.9, 3.6), rng.uniform(2.2, 3.8)
-            boxes.add((px, py, cfg.kerb_height_m + height / 2), float(road.heading(xc)),
-                      (width / 2, depth / 2, height / 2), FACADE, np.clip(colour, 0, 1),
-                      params=(floor_h, window_w, rng.uniform(0.25, 0.45), rng.uniform()),
-                      seed=int(rng.integers(1 << 30)))
+            boxes.add(
+                (px, py, cfg.kerb_height_m + height / 2),
+                float(road.heading(xc)),
+                (width / 2, depth / 2, height / 2),
+                FACADE,
+                np.clip(colour, 0, 1),
+                params=(floor_h, window_w, rng.uniform(0.25, 0.45), rng.uniform()),
+                seed=int(rng.integers(1 << 30)),
+            )
             x += width + rng.uniform(*cfg.building_gap_m)
         # Parked cars in the parking strip next to the kerb.
         x = x0 + rng.uniform(0, 8)
         while x < x1:
             if rng.uniform() < cfg.parked_car_probability:
-                _add_car(boxes, road, x, side * (cfg.road_half_width_m - 1.05), rng.normal(0, 0.03),
-                         _CAR_PALETTE[rng.integers(len(_CAR_PALETTE))], int(rng.integers(1 << 30)))
+                _add_car(
+                    boxes,
+                    road,
+                    x,
+                    side * (cfg.road_half_width_m - 1.05),
+                    rng.normal(0, 0.03),
+                    _CAR_PALETTE[rng.integers(len(_CAR_PALETTE))],
+                    int(rng.integers(1 << 30)),
+                )
             x += 2 * CAR_HALF_LENGTH + rng.uniform(0.8, 4.0)
         # Street lamps (pole, arm over the road, head) and trees between them, on the pavement.
         x = x0 + rng.uniform(0, cfg.lamp_spacing_m)
@@ -256,19 +300,30 @@ def build_world(cfg: WorldConfig, seed: int, x_range: tuple[float, float]) -> Wo
             hx, hy = road.place(x, d_pole - side * 0.9)
             boxes.add((hx, hy, cfg.kerb_height_m + 5.95), yaw, (0.12, 0.9, 0.05), POLE, (0.25, 0.26, 0.28))
             lx, ly = road.place(x, d_pole - side * 1.5)
-            boxes.add((lx, ly, cfg.kerb_height_m + 5.85), yaw, (0.3, 0.16, 0.07), LAMP, (0.85, 0.85, 0.8),
-                      emissive=1.0)
+            boxes.add((lx, ly, cfg.kerb_height_m + 5.85), yaw, (0.3, 0.16, 0.07), LAMP, (0.85, 0.85, 0.8), emissive=1.0)
             lamps.append((lx, ly, cfg.kerb_height_m + 5.7))
             for k in range(cfg.trees_per_lamp_gap):
                 if rng.uniform() < 0.75:
                     xt = x + cfg.lamp_spacing_m * (k + 1) / (cfg.trees_per_lamp_gap + 1) + rng.normal(0, 1.0)
                     tx, ty = road.place(xt, side * (cfg.road_half_width_m + cfg.pavement_width_m * 0.6))
                     trunk_h = rng.uniform(2.2, 3.2)
-                    boxes.add((tx, ty, cfg.kerb_height_m + trunk_h / 2), rng.uniform(0, np.pi),
-                              (0.14, 0.14, trunk_h / 2), TRUNK, (0.35, 0.24, 0.15), seed=int(rng.integers(1 << 30)))
+                    boxes.add(
+                        (tx, ty, cfg.kerb_height_m + trunk_h / 2),
+                        rng.uniform(0, np.pi),
+                        (0.14, 0.14, trunk_h / 2),
+                        TRUNK,
+                        (0.35, 0.24, 0.15),
+                        seed=int(rng.integers(1 << 30)),
+                    )
                     r = rng.uniform(1.3, 2.2)
-                    spheres.append(((tx, ty, cfg.kerb_height_m + trunk_h + 0.7 * r), r,
-                                    np.array([0.18, 0.38, 0.12]) * rng.uniform(0.8, 1.2), int(rng.integers(1 << 30))))
+                    spheres.append(
+                        (
+                            (tx, ty, cfg.kerb_height_m + trunk_h + 0.7 * r),
+                            r,
+                            np.array([0.18, 0.38, 0.12]) * rng.uniform(0.8, 1.2),
+                            int(rng.integers(1 << 30)),
+                        )
+                    )
             x += cfg.lamp_spacing_m * rng.uniform(0.85, 1.15)
     # Oncoming traffic, spread over the route and beyond so the lane is populated at every tau.
     n_moving = int(cfg.moving_cars_per_km * (x1 - x0 + 2 * cfg.moving_span_m) / 1000.0)
@@ -296,8 +351,9 @@ def _moving_car_boxes(road: Road, moving: MovingCars, tau: float) -> tuple[Boxes
     xs = moving.x0 - moving.speed * tau
     for k in range(len(xs)):
         # Oncoming: they drive towards -x, so the car frame is turned by pi.
-        _add_car(boxes, road, float(xs[k]), float(moving.d[k]), np.pi, moving.colour[k],
-                 int(moving.seed[k]), emissive=1.0)
+        _add_car(
+            boxes, road, float(xs[k]), float(moving.d[k]), np.pi, moving.colour[k], int(moving.seed[k]), emissive=1.0
+        )
         yaw = float(road.heading(xs[k])) + np.pi
         fwd = np.array([np.cos(yaw), np.sin(yaw), 0.0])
         px, py = road.place(float(xs[k]), float(moving.d[k]))

@@ -176,9 +176,7 @@ def _read_text(path: Path) -> str:
     try:
         return path.read_text(encoding="ascii")
     except UnicodeDecodeError as exc:
-        raise RobotCarFormatError(
-            f"{path}: expected ASCII text, got a non-ASCII byte at {exc.start}"
-        ) from None
+        raise RobotCarFormatError(f"{path}: expected ASCII text, got a non-ASCII byte at {exc.start}") from None
 
 
 def _parse_floats(tokens: list[str], path: Path, where: str) -> list[float]:
@@ -248,15 +246,12 @@ def read_timestamps(path: PathLike) -> np.ndarray:
         m = _TIMESTAMP_LINE.match(line)
         if m is None:
             raise RobotCarFormatError(
-                f"{p}: expected '<timestamp_us> <chunk>' (two integers, one space) on line {i + 1}, "
-                f"got {line!r}"
+                f"{p}: expected '<timestamp_us> <chunk>' (two integers, one space) on line {i + 1}, " f"got {line!r}"
             )
         out[i] = int(m.group(1)), int(m.group(2))
     low = np.flatnonzero(out[:, 1] < MIN_CHUNK)
     if low.size:
-        raise RobotCarFormatError(
-            f"{p}: expected chunk >= {MIN_CHUNK} on line {low[0] + 1}, got {out[low[0], 1]}"
-        )
+        raise RobotCarFormatError(f"{p}: expected chunk >= {MIN_CHUNK} on line {low[0] + 1}, got {out[low[0], 1]}")
     _check_strictly_ascending(out[:, 0], p, "timestamps", first_data_line=1)
     return out
 
@@ -329,9 +324,7 @@ def read_distortion_lut(path: PathLike, width: int, height: int) -> tuple[np.nda
         )
     values = np.fromfile(p, dtype=LUT_DTYPE)
     if not np.all(np.isfinite(values)):
-        raise RobotCarFormatError(
-            f"{p}: expected finite LUT values, got {int(np.sum(~np.isfinite(values)))} NaN/inf"
-        )
+        raise RobotCarFormatError(f"{p}: expected finite LUT values, got {int(np.sum(~np.isfinite(values)))} NaN/inf")
     half = n_values // LUT_VALUES_PER_PIXEL
     map_x = values[:half].reshape(height, width).astype(np.float32)
     map_y = values[half:].reshape(height, width).astype(np.float32)
@@ -367,9 +360,7 @@ def undistort(img: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarr
         raise ValueError(f"expected two equal 2-D maps, got {map_x.shape} and {map_y.shape}")
     if img.shape[:2] != map_x.shape:
         raise ValueError(f"expected an image of size {map_x.shape} (the LUT's), got {img.shape[:2]}")
-    return cv2.remap(
-        img, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
-    )
+    return cv2.remap(img, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def load_stereo_image(path: PathLike, map_x: np.ndarray | None, map_y: np.ndarray | None) -> np.ndarray:
@@ -382,9 +373,7 @@ def load_stereo_image(path: PathLike, map_x: np.ndarray | None, map_y: np.ndarra
     data = np.fromfile(p, dtype=np.uint8)
     raw = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if raw is None:
-        raise RobotCarFormatError(
-            f"{p}: expected a readable PNG, got an undecodable file of {data.size} bytes"
-        )
+        raise RobotCarFormatError(f"{p}: expected a readable PNG, got an undecodable file of {data.size} bytes")
     if raw.ndim != 2 or raw.dtype != np.uint8:
         raise RobotCarFormatError(
             f"{p}: expected an 8-bit single-channel Bayer PNG, got dtype {raw.dtype} shape {raw.shape}"
@@ -395,9 +384,7 @@ def load_stereo_image(path: PathLike, map_x: np.ndarray | None, map_y: np.ndarra
     if map_x is None or map_y is None:
         raise ValueError("expected both map_x and map_y, or neither")
     if rgb.shape[:2] != np.shape(map_x):
-        raise RobotCarFormatError(
-            f"{p}: expected an image of size {np.shape(map_x)} (the LUT's), got {rgb.shape[:2]}"
-        )
+        raise RobotCarFormatError(f"{p}: expected an image of size {np.shape(map_x)} (the LUT's), got {rgb.shape[:2]}")
     return undistort(rgb, map_x, map_y)
 
 
@@ -421,9 +408,7 @@ def read_extrinsics(path: PathLike) -> np.ndarray:
         raise RobotCarFormatError(f"{p}: expected a single line 'x y z roll pitch yaw', got several lines")
     tokens = text.split(" ")
     if len(tokens) != EXTRINSICS_VALUES or any(t == "" for t in tokens):
-        raise RobotCarFormatError(
-            f"{p}: expected {EXTRINSICS_VALUES} numbers separated by single spaces, got {text!r}"
-        )
+        raise RobotCarFormatError(f"{p}: expected {EXTRINSICS_VALUES} numbers separated by single spaces, got {text!r}")
     return se3_from_xyzrpy(*_parse_floats(tokens, p, "line 1"))
 
 
@@ -432,18 +417,14 @@ def read_extrinsics(path: PathLike) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------------
 
 
-def _read_csv_table(
-    path: Path, header: tuple[str, ...], text_columns: tuple[str, ...]
-) -> dict[str, np.ndarray]:
+def _read_csv_table(path: Path, header: tuple[str, ...], text_columns: tuple[str, ...]) -> dict[str, np.ndarray]:
     """Read a headed CSV into ``{column: (N,) object array of str}``, checking the header and field counts.
 
     Data line k (0-based) is file line ``k + 2``. Blank lines are rejected (a final newline is fine).
     """
     lines = _read_text(path).splitlines()
     if not lines or tuple(lines[0].split(",")) != header:
-        raise RobotCarFormatError(
-            f"{path}: expected header {','.join(header)!r}, got {lines[0] if lines else ''!r}"
-        )
+        raise RobotCarFormatError(f"{path}: expected header {','.join(header)!r}, got {lines[0] if lines else ''!r}")
     if len(lines) == 1:
         raise RobotCarFormatError(f"{path}: expected at least one data row, got only the header")
     rows = [line.split(",") for line in lines[1:]]
@@ -460,9 +441,7 @@ def _read_csv_table(
     for col in text_columns:
         empty = np.flatnonzero(columns[col] == "")
         if empty.size:
-            raise RobotCarFormatError(
-                f"{path}: expected a value in column {col!r} on line {empty[0] + 2}, got ''"
-            )
+            raise RobotCarFormatError(f"{path}: expected a value in column {col!r} on line {empty[0] + 2}, got ''")
     return columns
 
 
@@ -471,9 +450,7 @@ def _int_column(columns: dict[str, np.ndarray], col: str, path: Path) -> np.ndar
     ok = np.array([v.isascii() and v.isdigit() for v in s], dtype=bool)
     if not ok.all():
         k = int(np.flatnonzero(~ok)[0])
-        raise RobotCarFormatError(
-            f"{path}: expected a non-negative integer {col} on line {k + 2}, got {s[k]!r}"
-        )
+        raise RobotCarFormatError(f"{path}: expected a non-negative integer {col} on line {k + 2}, got {s[k]!r}")
     return np.array([int(v) for v in s], dtype=np.int64)
 
 
@@ -516,13 +493,9 @@ def read_ins(path: PathLike) -> InsRecord:
     return InsRecord(
         timestamps=_frozen(ts),
         poses=_frozen(se3_stack_from_xyzrpy(xyzrpy)),
-        velocities_ned=_frozen(
-            np.stack([col[c] for c in ("velocity_north", "velocity_east", "velocity_down")], 1)
-        ),
+        velocities_ned=_frozen(np.stack([col[c] for c in ("velocity_north", "velocity_east", "velocity_down")], 1)),
         status=_frozen(table["ins_status"].astype(str)),
-        latitude_longitude_altitude=_frozen(
-            np.stack([col[c] for c in ("latitude", "longitude", "altitude")], 1)
-        ),
+        latitude_longitude_altitude=_frozen(np.stack([col[c] for c in ("latitude", "longitude", "altitude")], 1)),
         utm_zone=_frozen(table["utm_zone"].astype(str)),
     )
 
@@ -540,9 +513,7 @@ def read_vo(path: PathLike) -> VoRecord:
     dst = _int_column(table, "destination_timestamp", p)
     _check_strictly_ascending(src, p, "source timestamps", first_data_line=2)
     rel = se3_stack_from_xyzrpy(_float_columns(table, _VO_FLOAT_COLUMNS, p))
-    return VoRecord(
-        source_timestamps=_frozen(src), destination_timestamps=_frozen(dst), relative=_frozen(rel)
-    )
+    return VoRecord(source_timestamps=_frozen(src), destination_timestamps=_frozen(dst), relative=_frozen(rel))
 
 
 def chain_vo(vo: VoRecord, require_contiguous: bool = False) -> PoseSeries:
@@ -558,9 +529,7 @@ def chain_vo(vo: VoRecord, require_contiguous: bool = False) -> PoseSeries:
     if src.shape[0] == 0:
         raise ValueError("expected at least one VO row, got none")
     if dst[0] >= src[0]:
-        raise ValueError(
-            f"expected the first VO row's destination before its source, got {dst[0]} >= {src[0]}"
-        )
+        raise ValueError(f"expected the first VO row's destination before its source, got {dst[0]} >= {src[0]}")
     if require_contiguous:
         gaps = np.flatnonzero(dst[1:] != src[:-1])
         if gaps.size:
