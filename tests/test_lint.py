@@ -10,6 +10,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_ruff_check_is_clean():
     ruff = shutil.which("ruff") or str(Path(sys.executable).with_name("ruff"))
-    result = subprocess.run([ruff, "check", "pipeline", "stages", "tests", "bench"], cwd=REPO,
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [ruff, "check", "pipeline", "stages", "tests", "bench"], cwd=REPO, capture_output=True, text=True
+    )
     assert result.returncode == 0, result.stdout + result.stderr

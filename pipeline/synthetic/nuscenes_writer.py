@@ -15,7 +15,7 @@ import numpy as np
 from pipeline.config import SynthConfig, SynthProfile
 from pipeline.synthetic import nuscenes_format as nf
 from pipeline.synthetic.render import cast_lidar, render_view
-from pipeline.synthetic.trajectory import Drive, DriveSpec
+from pipeline.synthetic.trajectory import Drive, DriveSpec, drive_spec
 from pipeline.synthetic.world import World, build_world
 from pipeline.utils.hashing import stable_seed
 
@@ -64,18 +64,7 @@ def plan_nuscenes(cfg: SynthConfig, profile: SynthProfile, seed: int) -> NuScene
                         cfg.world, stable_seed(seed, "nuscenes", drive_id, "world"), (0.0, length + 40.0)
                     )
                 rng = np.random.default_rng(stable_seed(seed, "nuscenes", drive_id, "drive"))
-                drive = DriveSpec(
-                    x_at_tau0=20.0,
-                    tau_start=-1.0,
-                    tau_end=duration + 1.0,
-                    lane_offset=cfg.drive.lane_offset_m,
-                    speed_range=cfg.drive.speed_mps,
-                    speed_period=cfg.drive.speed_period_s,
-                    speed_phase=float(rng.uniform(0, 2 * np.pi)),
-                    yaw_wobble=cfg.drive.yaw_wobble_rad,
-                    pitch_wobble=cfg.drive.pitch_wobble_rad,
-                    wobble_phase=float(rng.uniform(0, 2 * np.pi)),
-                )
+                drive = drive_spec(cfg.drive, rng, x_at_tau0=20.0, tau_start=-1.0, tau_end=duration + 1.0)
                 name = names[c_index * per_condition + i]
                 hour = START_HOUR[condition]
                 start_us = _EPOCH_US + (hour * 3600 + 97 * (c_index * per_condition + i)) * 1_000_000

@@ -14,6 +14,7 @@ it: ``<run>/synthetic_gt/depth/<t>.npy`` (undistorted 1280x960) and ``<run>/synt
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +25,7 @@ from pipeline.config import SynthConfig, SynthProfile
 from pipeline.geometry.transforms import se3_from_xyzrpy
 from pipeline.synthetic import robotcar_format as rf
 from pipeline.synthetic.render import cast_lidar_timed, render_view
-from pipeline.synthetic.trajectory import Drive, DriveSpec
+from pipeline.synthetic.trajectory import Drive, DriveSpec, drive_spec
 from pipeline.synthetic.world import World, build_world
 from pipeline.utils.hashing import stable_seed
 
@@ -105,17 +106,13 @@ def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCa
         (0.0, x_test + (n_test * frame_dt + rc.lidar_margin_s) * v_max + 40.0),
     )
     rng = np.random.default_rng(stable_seed(seed, "robotcar", "drive"))
-    shared = dict(
+    # One drive shared by all runs (phases drawn once), so every run's test chunk has the same poses.
+    shared = drive_spec(
+        cfg.drive,
+        rng,
         x_at_tau0=x_test,
         tau_start=tau_first - rc.lidar_margin_s - 1.0,
         tau_end=tau_last + rc.lidar_margin_s + 1.0,
-        lane_offset=cfg.drive.lane_offset_m,
-        speed_range=cfg.drive.speed_mps,
-        speed_period=cfg.drive.speed_period_s,
-        speed_phase=float(rng.uniform(0, 2 * np.pi)),
-        yaw_wobble=cfg.drive.yaw_wobble_rad,
-        pitch_wobble=cfg.drive.pitch_wobble_rad,
-        wobble_phase=float(rng.uniform(0, 2 * np.pi)),
     )
     runs = []
     for i, (key, name) in enumerate(rc.runs.items()):
@@ -123,8 +120,8 @@ def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCa
             raise ValueError(f"synth robotcar.runs: unknown run key {key!r}; expected {sorted(RUN_CONDITIONS)}")
         # Training chunks: a run-specific speed history before the shared test chunk.
         stop_at = tau_first + 1.5 * rc.frames_per_chunk * frame_dt if rc.stop_s > 0 else None
-        spec = DriveSpec(
-            **shared,
+        spec = dataclasses.replace(
+            shared,
             history_offset=HISTORY_SPEED_OFFSET_MPS * (-1) ** i,
             history_amplitude=3.0,
             history_phase=float(rng.uniform(0, 2 * np.pi)) + i,
@@ -175,9 +172,10 @@ def camera_pose(plan: RobotCarPlan, run: RunPlan, t_us: int) -> np.ndarray:
     return vehicle_pose(plan, run, t_us) @ rf.G_CAMERA_IMAGE_STEREO
 
 
-def distortion_maps(profile: SynthProfile) -> rf.InverseDistortionMaps:
+def _lens(profile: SynthProfile) -> tuple:
+    """(width, height, fx, fy, cx, cy, k1, k2) of the synthetic stereo/left lens."""
     rc = profile.robotcar
-    args = (
+    return (
         rf.STEREO_WIDTH,
         rf.STEREO_HEIGHT,
         rf.STEREO_WIDE_LEFT_FX,
@@ -187,7 +185,11 @@ def distortion_maps(profile: SynthProfile) -> rf.InverseDistortionMaps:
         rc.distortion_k1,
         rc.distortion_k2,
     )
-    return rf.inverse_distortion_maps(*args, margin=rf.required_margin(*args) + 2)
+
+
+def distortion_maps(profile: SynthProfile) -> rf.InverseDistortionMaps:
+    lens = _lens(profile)
+    return rf.inverse_distortion_maps(*lens, margin=rf.required_margin(*lens) + 2)
 
 
 def render_frame(plan: RobotCarPlan, run: RunPlan, t_us: int, maps: rf.InverseDistortionMaps):
@@ -291,7 +293,6 @@ def _chunk_of(run: RunPlan, t_us: np.ndarray) -> np.ndarray:
 
 
 def write_static_files(out: Path, profile: SynthProfile) -> None:
-    rc = profile.robotcar
     models = out / "models"
     rf.write_camera_model(
         models,
@@ -301,16 +302,7 @@ def write_static_files(out: Path, profile: SynthProfile) -> None:
         rf.STEREO_WIDE_LEFT_CX,
         rf.STEREO_WIDE_LEFT_CY,
     )
-    u, v = rf.radial_distortion_lut(
-        rf.STEREO_WIDTH,
-        rf.STEREO_HEIGHT,
-        rf.STEREO_WIDE_LEFT_FX,
-        rf.STEREO_WIDE_LEFT_FY,
-        rf.STEREO_WIDE_LEFT_CX,
-        rf.STEREO_WIDE_LEFT_CY,
-        rc.distortion_k1,
-        rc.distortion_k2,
-    )
+    u, v = rf.radial_distortion_lut(*_lens(profile))
     rf.write_distortion_lut(models / f"{rf.STEREO_WIDE_LEFT_NAME}_distortion_lut.bin", u, v)
     for name, values in (
         ("stereo", rf.EXTRINSICS_STEREO),

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.config import DriveConfig
 from pipeline.geometry.transforms import euler_to_matrix
 from pipeline.synthetic.world import Road
 
@@ -39,6 +40,25 @@ class DriveSpec:
     history_phase: float = 0.0
     stop_at: float | None = None  # tau of the middle of a stop
     stop_duration: float = 0.0
+
+
+def drive_spec(
+    cfg: DriveConfig, rng: np.random.Generator, x_at_tau0: float, tau_start: float, tau_end: float, **extra
+) -> DriveSpec:
+    """A :class:`DriveSpec` from the ``synth.drive`` params, with random phases drawn from ``rng``."""
+    return DriveSpec(
+        x_at_tau0=x_at_tau0,
+        tau_start=tau_start,
+        tau_end=tau_end,
+        lane_offset=cfg.lane_offset_m,
+        speed_range=cfg.speed_mps,
+        speed_period=cfg.speed_period_s,
+        speed_phase=float(rng.uniform(0, 2 * np.pi)),
+        yaw_wobble=cfg.yaw_wobble_rad,
+        pitch_wobble=cfg.pitch_wobble_rad,
+        wobble_phase=float(rng.uniform(0, 2 * np.pi)),
+        **extra,
+    )
 
 
 def speed_profile(spec: DriveSpec, tau: np.ndarray) -> np.ndarray:
