@@ -22,6 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from pipeline.data.errors import DataError
 from pipeline.geometry.rotations import matrices_to_quats_wxyz, quats_wxyz_to_matrices, slerp
 from pipeline.geometry.transforms import se3_from_xyzrpy
 
@@ -86,7 +87,7 @@ _VO_FLOAT_COLUMNS = VO_HEADER[2:]
 GBRG_TO_RGB = cv2.COLOR_BayerGR2RGB
 
 
-class RobotCarFormatError(ValueError):
+class RobotCarFormatError(DataError):
     """A RobotCar file exists but does not have the format documented in formats.md Part A."""
 
 
