@@ -54,3 +54,37 @@ synth:
         scenes_per_condition: {train: 2, val: 1}
         keyframes_per_scene: 6
         lidar_azimuth_steps: 1084
+
+extract:
+  # Raw dataset trees -> frame manifests (issue 3). Roots default to the synthetic world; point them
+  # at the real unpacked datasets (or pass --root) to extract real data.
+  robotcar:
+    root: data/raw/synthetic/robotcar
+    runs:                             # run folder -> condition (the paper's day and night runs)
+      2014-12-09-13-21-02: day-clear
+      2014-12-16-18-44-24: night
+    setting: M                        # M (ADDS 1280x640 -> 512x256) | Mstar (RNW 1152x640 -> 576x320) | paper
+    settings:                         # crop [x0, y0, w, h] of the undistorted 1280x960 image -> size [w, h]
+      M: {crop: [0, 160, 1280, 640], size: [512, 256]}
+      Mstar: {crop: [64, 160, 1152, 640], size: [576, 320]}
+      paper: {crop: [64, 144, 1152, 672], size: [576, 320]}   # the paper's text; anisotropic, used by no repo
+    train_chunks: [1, 2, 3, 4, 5]
+    test_chunks: [6]
+    static_threshold_m: 0.1           # ADDS: drop frames moving <= 0.1 m to the next
+    motion_source: vo                 # vo | ins: poses for the static filter and T_world_cam
+    test_list: {}                     # run -> community test list (RNW/STEPS test_split.txt, or ADDS val_files.txt)
+    test_list_format: rnw             # rnw | adds
+    adds_mapping: {}                  # run -> ADDS index -> timestamp mapping file (1209_all_files.txt)
+    released_gt: {}                   # run -> folder of released GT (ADDS 16-bit PNG /256, STEPS/RNW .npy)
+    released_gt_format: npy           # adds_png | npy
+    test_stride: 1                    # without a test list: every k-th frame of the test chunks
+    gt_window_s: 4.0                  # lms_front accumulation window, +- s (RNW, md4all)
+    gt_pose_source: ins               # ins | vo
+    workers: 2
+  nuscenes:
+    root: data/raw/synthetic/nuscenes
+    version: v1.0-trainval
+    size: [576, 320]                  # md4all network size
+    min_speed_mps: 0.5                # md4all depth-training subset: mean ego speed >= this
+    lidar_min_dist_m: 1.0             # devkit map_pointcloud_to_image min_dist
+    workers: 2

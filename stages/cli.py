@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from stages import show, synth
+from stages import extract, show, synth
 
 app = typer.Typer(
     name="promptmono",
@@ -18,3 +18,4 @@ app = typer.Typer(
 app.command("synth")(synth.synth)
 app.command("synth-check")(synth.synth_check)
 app.command("show-metrics")(show.show_metrics)
+app.add_typer(extract.app, name="extract")

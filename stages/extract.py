@@ -1,0 +1,89 @@
+"""`promptmono extract robotcar|nuscenes`: raw dataset trees (real or synthetic) -> frame manifests."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from pipeline.config import to_dict
+from stages.common import ParamsOption, SetOption, fail, load
+
+app = typer.Typer(
+    help="Extract train/test frames, intrinsics, poses and test ground truth from a raw dataset tree "
+    "into OUT/frames.parquet, OUT/images/, OUT/gt/ and OUT/summary.json.",
+    no_args_is_help=True,
+)
+
+RootOption = Annotated[Optional[Path], typer.Option(help="Raw dataset root (default: extract.<dataset>.root).")]
+OutOption = Annotated[Path, typer.Option(help="Output folder (replaced atomically on success).")]
+WorkersOption = Annotated[Optional[int], typer.Option(help="Worker processes (default: extract.<dataset>.workers).")]
+SkipOption = Annotated[
+    bool, typer.Option(help="Skip corrupt images/scans and list them in summary.json instead of failing.")
+]
+
+
+def _print_summary(summary: dict) -> None:
+    counts = summary.get("counts", {})
+    typer.echo(json.dumps(counts, indent=2, sort_keys=True))
+    extra = {k: summary[k] for k in ("seconds", "frames_per_second") if k in summary}
+    if extra:
+        typer.echo(json.dumps(extra))
+    if summary.get("skipped"):
+        typer.secho(f"skipped {len(summary['skipped'])} corrupt files (see summary.json)", fg="yellow")
+
+
+@app.command("robotcar")
+def robotcar(
+    out: OutOption,
+    root: RootOption = None,
+    setting: Annotated[Optional[str], typer.Option(help="Crop/size setting: M (ADDS), Mstar (RNW/STEPS), paper.")] = None,
+    workers: WorkersOption = None,
+    skip_corrupt: SkipOption = False,
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """Oxford RobotCar `stereo/left`: demosaic (GBRG) + LUT undistortion + crop/resize, static-frame
+    filtering, train triplets from the training chunks, test frames from the test chunk, and test
+    ground truth accumulated from `lms_front` scans (or read from released GT)."""
+    from pipeline.data.errors import DataError
+    from pipeline.data.robotcar.extract import run_extract
+
+    p = load(params, set_)
+    cfg = p.extract.robotcar
+    setting = setting or cfg.setting
+    if setting not in cfg.settings:
+        fail(f"--setting {setting!r}: unknown; defined in extract.robotcar.settings: {sorted(cfg.settings)}")
+    try:
+        summary = run_extract(cfg, Path(root or cfg.root), setting, out, workers or cfg.workers, skip_corrupt,
+                              params_used=to_dict(cfg))
+    except DataError as e:
+        fail(str(e))
+    _print_summary(summary)
+
+
+@app.command("nuscenes")
+def nuscenes(
+    out: OutOption,
+    root: RootOption = None,
+    workers: WorkersOption = None,
+    skip_corrupt: SkipOption = False,
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """nuScenes CAM_FRONT (devkit, official train/val scenes): keyframes with their camera
+    neighbours, conditions from scene descriptions, the md4all depth-training subset, per-frame
+    intrinsics at 576x320, and LIDAR_TOP ground truth for the val keyframes."""
+    from pipeline.data.errors import DataError
+    from pipeline.data.nuscenes.extract import run_extract
+
+    p = load(params, set_)
+    cfg = p.extract.nuscenes
+    try:
+        summary = run_extract(cfg, Path(root or cfg.root), out, workers or cfg.workers, skip_corrupt,
+                              params_used=to_dict(cfg))
+    except DataError as e:
+        fail(str(e))
+    _print_summary(summary)
