@@ -1,4 +1,4 @@
-# PromptMono parameters: the single source of truth (parsed by pipeline/config.py; unknown keys are
+# PromptMono parameters: the single source of truth (parsed by pipeline/config/; unknown keys are
 # errors). Override with `promptmono <stage> --set key=value` or `dvc exp run -S key=value`.
 
 synth:

@@ -25,6 +25,11 @@ SkipOption = Annotated[
 ]
 
 
+def _result_params(cfg) -> dict:
+    """The params that shape the output (not where the tree is mounted, not the worker count)."""
+    return {k: v for k, v in to_dict(cfg).items() if k not in ("root", "workers")}
+
+
 def _print_summary(summary: dict) -> None:
     counts = summary.get("counts", {})
     typer.echo(json.dumps(counts, indent=2, sort_keys=True))
@@ -39,7 +44,9 @@ def _print_summary(summary: dict) -> None:
 def robotcar(
     out: OutOption,
     root: RootOption = None,
-    setting: Annotated[Optional[str], typer.Option(help="Crop/size setting: M (ADDS), Mstar (RNW/STEPS), paper.")] = None,
+    setting: Annotated[
+        Optional[str], typer.Option(help="Crop/size setting: M (ADDS), Mstar (RNW/STEPS), paper.")
+    ] = None,
     workers: WorkersOption = None,
     skip_corrupt: SkipOption = False,
     params: ParamsOption = Path("params.yaml"),
@@ -58,7 +65,7 @@ def robotcar(
         fail(f"--setting {setting!r}: unknown; defined in extract.robotcar.settings: {sorted(cfg.settings)}")
     try:
         summary = run_extract(cfg, Path(root or cfg.root), setting, out, workers or cfg.workers, skip_corrupt,
-                              params_used=to_dict(cfg))
+                              params_used=_result_params(cfg))
     except DataError as e:
         fail(str(e))
     _print_summary(summary)
@@ -83,7 +90,7 @@ def nuscenes(
     cfg = p.extract.nuscenes
     try:
         summary = run_extract(cfg, Path(root or cfg.root), out, workers or cfg.workers, skip_corrupt,
-                              params_used=to_dict(cfg))
+                              params_used=_result_params(cfg))
     except DataError as e:
         fail(str(e))
     _print_summary(summary)

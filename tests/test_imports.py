@@ -9,7 +9,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 # package prefix -> prefixes of ours it may import
 ALLOWED = {
-    "pipeline.config": (),
+    "pipeline.config": ("pipeline.config",),
     "pipeline.utils": (),
     "pipeline.geometry": (),
     "pipeline.data": ("pipeline.geometry", "pipeline.utils", "pipeline.config", "pipeline.data"),

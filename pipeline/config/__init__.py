@@ -1,0 +1,40 @@
+"""Typed, frozen configuration parsed once from ``params.yaml``.
+
+``params.yaml`` is the single source of truth. :func:`load_params` reads it, applies ``--set``
+overrides (the ``dvc exp run -S key=value`` syntax) and builds frozen dataclasses; an unknown key or a
+value of the wrong type raises :class:`ConfigError` naming the key and what is allowed.
+
+One module per params section (``synth.py``, ``extract.py``, ...), so a DVC stage can depend on the
+schema of its own section only. This package imports nothing else of ours.
+"""
+
+from pipeline.config.extract import CropSetting, ExtractConfig, NuScenesExtractConfig, RobotCarExtractConfig
+from pipeline.config.loader import ConfigError, apply_override, build, load_params, to_dict
+from pipeline.config.params import Params
+from pipeline.config.synth import (
+    DriveConfig,
+    NuScenesSynthConfig,
+    RobotCarSynthConfig,
+    SynthConfig,
+    SynthProfile,
+    WorldConfig,
+)
+
+__all__ = [
+    "ConfigError",
+    "CropSetting",
+    "DriveConfig",
+    "ExtractConfig",
+    "NuScenesExtractConfig",
+    "NuScenesSynthConfig",
+    "Params",
+    "RobotCarExtractConfig",
+    "RobotCarSynthConfig",
+    "SynthConfig",
+    "SynthProfile",
+    "WorldConfig",
+    "apply_override",
+    "build",
+    "load_params",
+    "to_dict",
+]

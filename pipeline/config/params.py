@@ -1,0 +1,16 @@
+"""The whole of params.yaml: one field per section."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pipeline.config.extract import ExtractConfig
+from pipeline.config.synth import SynthConfig
+
+
+@dataclass(frozen=True)
+class Params:
+    """The whole of params.yaml.  Each stage reads only its own section."""
+
+    synth: SynthConfig = field(default_factory=SynthConfig)
+    extract: ExtractConfig = field(default_factory=ExtractConfig)

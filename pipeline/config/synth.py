@@ -1,0 +1,91 @@
+"""Schema of the ``synth`` section (the embedded synthetic world)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pipeline.config.loader import ConfigError
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Layout of the procedural street (metres).  Ranges are ``[low, high]`` of a uniform draw."""
+
+    road_half_width_m: float = 6.0  # two 3.5 m lanes... plus a 2 m parking strip each side, halved
+    pavement_width_m: float = 3.5
+    kerb_height_m: float = 0.14
+    curve_amplitude_m: float = 14.0  # centre line y = A sin(2 pi x / L) + 0.35 A sin(2 pi x / 0.41 L)
+    curve_wavelength_m: float = 420.0
+    building_width_m: tuple[float, float] = (7.0, 22.0)
+    building_depth_m: tuple[float, float] = (8.0, 16.0)
+    building_height_m: tuple[float, float] = (6.0, 22.0)
+    building_setback_m: tuple[float, float] = (0.3, 5.0)
+    building_gap_m: tuple[float, float] = (0.0, 5.0)
+    parked_car_probability: float = 0.55
+    lamp_spacing_m: float = 28.0
+    trees_per_lamp_gap: int = 2
+    moving_cars_per_km: float = 14.0
+    moving_speed_mps: tuple[float, float] = (7.0, 13.0)
+    oncoming_lane_offset_m: float = 1.75  # lane centre of oncoming traffic (left of the centre line)
+    moving_span_m: float = 300.0  # extra road length populated with traffic beyond the route
+    margin_m: float = 220.0  # world built this far beyond the driven route (view distance)
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """How the ego vehicle moves (paper-like urban driving: 5-15 m/s, gentle turns)."""
+
+    speed_mps: tuple[float, float] = (5.0, 15.0)
+    speed_period_s: float = 9.0  # period of the smooth speed oscillation
+    lane_offset_m: float = -1.75  # ego lane centre: right of the centre line
+    camera_height_m: float = 1.5
+    yaw_wobble_rad: float = 0.006  # lane-keeping wobble amplitude
+    pitch_wobble_rad: float = 0.003  # suspension pitch amplitude
+
+
+@dataclass(frozen=True)
+class RobotCarSynthConfig:
+    runs: dict[str, str] = field(default_factory=lambda: {"day": "2014-12-09-13-21-02", "night": "2014-12-16-18-44-24"})
+    chunks: int = 6
+    frames_per_chunk: int = 30
+    camera_hz: float = 16.0  # Bumblebee XB3 rate (formats.md A4)
+    lidar_hz: float = 50.0  # LMS-151 rate
+    lidar_margin_s: float = 5.0  # laser scans and poses extend this far beyond the first/last frame
+    ins_hz: float = 50.0
+    distortion_k1: float = -0.06  # mild barrel distortion of the synthetic lens
+    distortion_k2: float = 0.01
+    stop_s: float = 0.0  # an optional stop (speed 0) this long in chunk 2 of each run, for static-frame tests
+
+
+@dataclass(frozen=True)
+class NuScenesSynthConfig:
+    scenes_per_condition: dict[str, int] = field(default_factory=lambda: {"train": 2, "val": 1})
+    keyframes_per_scene: int = 6
+    camera_hz: float = 12.0  # CAM_FRONT rate; keyframes every 6th frame (2 Hz)
+    camera_offset_us: int = 12000  # camera exposure lags the lidar keyframe time
+    lidar_azimuth_steps: int = 1084  # HDL-32E at 20 Hz: ~0.33 deg azimuth steps
+    lidar_max_range_m: float = 80.0
+    jpeg_quality: int = 92
+
+
+@dataclass(frozen=True)
+class SynthProfile:
+    render_scale: float = 0.4  # render at this fraction of native size, then upsample (recorded)
+    robotcar: RobotCarSynthConfig = field(default_factory=RobotCarSynthConfig)
+    nuscenes: NuScenesSynthConfig = field(default_factory=NuScenesSynthConfig)
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    seed: int = 0
+    profile: str = "default"
+    workers: int = 2
+    world: WorldConfig = field(default_factory=WorldConfig)
+    drive: DriveConfig = field(default_factory=DriveConfig)
+    profiles: dict[str, SynthProfile] = field(default_factory=lambda: {"default": SynthProfile()})
+
+    def selected(self, name: str | None = None) -> SynthProfile:
+        name = name or self.profile
+        if name not in self.profiles:
+            raise ConfigError(f"synth.profile: unknown profile {name!r}; defined: {sorted(self.profiles)}")
+        return self.profiles[name]
