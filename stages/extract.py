@@ -55,8 +55,9 @@ def robotcar(
     """Oxford RobotCar `stereo/left`: demosaic (GBRG) + LUT undistortion + crop/resize, static-frame
     filtering, train triplets from the training chunks, test frames from the test chunk, and test
     ground truth accumulated from `lms_front` scans (or read from released GT)."""
+    from pipeline.config import ConfigError
     from pipeline.data.errors import DataError
-    from pipeline.data.robotcar.extract import run_extract
+    from pipeline.data.robotcar.extract import format_summary, run_extract
 
     p = load(params, set_)
     cfg = p.extract.robotcar
@@ -66,9 +67,9 @@ def robotcar(
     try:
         summary = run_extract(cfg, Path(root or cfg.root), setting, out, workers or cfg.workers, skip_corrupt,
                               params_used=_result_params(cfg))
-    except DataError as e:
+    except (DataError, ConfigError) as e:
         fail(str(e))
-    _print_summary(summary)
+    typer.echo(format_summary(summary))
 
 
 @app.command("nuscenes")
@@ -83,6 +84,7 @@ def nuscenes(
     """nuScenes CAM_FRONT (devkit, official train/val scenes): keyframes with their camera
     neighbours, conditions from scene descriptions, the md4all depth-training subset, per-frame
     intrinsics at 576x320, and LIDAR_TOP ground truth for the val keyframes."""
+    from pipeline.config import ConfigError
     from pipeline.data.errors import DataError
     from pipeline.data.nuscenes.extract import run_extract
 
@@ -91,6 +93,6 @@ def nuscenes(
     try:
         summary = run_extract(cfg, Path(root or cfg.root), out, workers or cfg.workers, skip_corrupt,
                               params_used=_result_params(cfg))
-    except DataError as e:
+    except (DataError, ConfigError) as e:
         fail(str(e))
     _print_summary(summary)
