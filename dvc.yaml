@@ -93,5 +93,104 @@ stages:
     outs:
       - data/interim/nuscenes
 
+  gan_train:
+    # One CycleGAN per entry of translation.targets (RobotCar: night; nuScenes: night, rain). Depends only
+    # on the frames and translation.* params, never on model/loss/train params, so a depth ablation can
+    # never retrain it; on real data run it once and `dvc freeze gan_train@<key>`.
+    foreach: ${translation.targets}
+    do:
+      desc: CycleGAN day-clear -> ${item.target} on ${item.dataset} (issue 4, paper Eq. 3).
+      cmd: python -m stages gan train --dataset ${item.dataset} --target ${item.target} --frames data/interim/${item.dataset} --out models/cyclegan/${key} --metrics metrics/gan/${key}.json
+      deps:
+        - data/interim/${item.dataset}/frames.parquet
+        - data/interim/${item.dataset}/images
+        - pipeline/models/cyclegan.py
+        - pipeline/translation/train.py
+        - pipeline/translation/domains.py
+        - pipeline/translation/images.py
+        - pipeline/translation/pool.py
+        - pipeline/translation/schedule.py
+        - pipeline/translation/stats.py
+        - pipeline/data/manifest.py
+        - pipeline/data/errors.py
+        - pipeline/utils/atomic.py
+        - pipeline/config/loader.py
+        - pipeline/config/translation.py
+        - stages/gan_train.py
+      params:
+        - translation.source
+        - translation.seed
+        - translation.profile
+        - translation.profiles
+      outs:
+        - models/cyclegan/${key}
+      metrics:
+        - metrics/gan/${key}.json:
+            cache: false
+
+  gan_translate:
+    # Every day-clear train frame a sample needs (targets + neighbours), same relative paths as the frames.
+    foreach: ${translation.targets}
+    do:
+      desc: Translate ${item.dataset} day-clear training frames to ${item.target} with G_A (issue 4).
+      cmd: python -m stages gan translate --dataset ${item.dataset} --target ${item.target} --checkpoint models/cyclegan/${key}/latest_net_G_A.pth --frames data/interim/${item.dataset} --out data/translated/${item.dataset}/${item.target} --metrics metrics/translate/${key}.json
+      deps:
+        - models/cyclegan/${key}
+        - data/interim/${item.dataset}/frames.parquet
+        - data/interim/${item.dataset}/images
+        - pipeline/models/cyclegan.py
+        - pipeline/translation/translate.py
+        - pipeline/translation/domains.py
+        - pipeline/translation/images.py
+        - pipeline/data/samples.py
+        - pipeline/data/manifest.py
+        - pipeline/data/errors.py
+        - pipeline/utils/atomic.py
+        - pipeline/config/loader.py
+        - pipeline/config/translation.py
+        - stages/gan_translate.py
+      params:
+        - translation.source
+        - translation.precomputed_dir
+        - translation.translate_batch_size
+      outs:
+        - data/translated/${item.dataset}/${item.target}
+      metrics:
+        - metrics/translate/${key}.json:
+            cache: false
+
+  pairs:
+    foreach: [robotcar, nuscenes]
+    do:
+      desc: Easy/hard pair manifest of ${item} (day images + their translations) for the depth trainer (issue 4).
+      cmd: python -m stages pairs --dataset ${item} --frames data/interim/${item} --translated data/translated/${item} --out data/pairs/${item}.parquet
+      deps:
+        - data/interim/${item}/frames.parquet
+        - data/interim/${item}/images
+        - data/translated/${item}
+        - pipeline/data/pairs.py
+        - pipeline/data/samples.py
+        - pipeline/data/manifest.py
+        - pipeline/data/errors.py
+        - pipeline/utils/atomic.py
+        - pipeline/config/loader.py
+        - pipeline/config/pairs.py
+        - pipeline/config/translation.py
+        - stages/pairs.py
+      params:
+        - pairs.seed
+        - pairs.${item}
+      outs:
+        - data/pairs/${item}.parquet
+
 plots:
   - data/raw/synthetic/preview.png
+  - models/cyclegan/robotcar-night/dvclive/plots/images
+  - models/cyclegan/nuscenes-night/dvclive/plots/images
+  - models/cyclegan/nuscenes-rain/dvclive/plots/images
+  - models/cyclegan/robotcar-night/dvclive/plots/metrics:
+      x: step
+  - models/cyclegan/nuscenes-night/dvclive/plots/metrics:
+      x: step
+  - models/cyclegan/nuscenes-rain/dvclive/plots/metrics:
+      x: step

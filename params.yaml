@@ -88,3 +88,61 @@ extract:
     min_speed_mps: 0.5                # md4all depth-training subset: mean ego speed >= this
     lidar_min_dist_m: 1.0             # devkit map_pointcloud_to_image min_dist
     workers: 2
+
+translation:
+  # CycleGAN day-clear -> night / rain (issue 4; paper §3.2.1 Eq. 3). Defaults of every profile are the
+  # original CycleGAN's (models.md §4: junyanz/pytorch-CycleGAN-and-pix2pix options and networks.py).
+  source: train                       # train: train a GAN per target | precomputed: copy images from precomputed_dir
+  precomputed_dir: data/external/translated   # <dir>/<dataset>/<target>/<manifest image path> (source=precomputed)
+  seed: 0                             # torch init; data order, crops, flips and pool draws per (seed, epoch)
+  profile: demo                       # which entry of `profiles` is trained; use faithful on real data
+  translate_batch_size: 1             # images per generator call (can move rare pixels by 1/255); 1 is fastest on
+                                      # CPU (demo G at 512x256: 14.8 img/s vs 11.3 at 4); use 8-16 on a GPU
+  targets:                            # the GANs (dvc.yaml foreach): RobotCar has no rain (paper §4.1, md4all)
+    robotcar-night: {dataset: robotcar, target: night}   # day run 2014-12-09 -> night run 2014-12-16
+    nuscenes-night: {dataset: nuscenes, target: night}   # day-clear scenes -> night scenes
+    nuscenes-rain: {dataset: nuscenes, target: rain}     # day-clear scenes -> day-rain scenes
+  profiles:                           # named GAN configurations (fields default to the faithful values)
+    faithful:                         # the published CycleGAN (cycle_gan_model.py, train_options.py)
+      ngf: 64                         # generator base width (resnet_9blocks)
+      n_blocks: 9                     # residual blocks: 11,378,179 generator parameters
+      norm: instance                  # InstanceNorm2d(affine=False, no running stats); the only one supported
+      padding: reflect                # reflection padding in the residual blocks and the 7x7 convs
+      ndf: 64                         # discriminator base width (70x70 PatchGAN: 2,764,737 parameters)
+      n_layers_d: 3                   # PatchGAN conv layers (basic = 3 -> 70x70 receptive field)
+      init_gain: 0.02                 # init_type normal: weights ~ N(0, 0.02), biases 0
+      gan_mode: lsgan                 # lsgan (MSE to 1/0) | vanilla (BCE)
+      lambda_cycle: 10.0              # lambda_A = lambda_B: weight of the L1 cycle losses
+      lambda_identity: 0.5            # identity L1 weight, times lambda_cycle (an effective 5)
+      pool_size: 50                   # image pool of generated images shown to the discriminators
+      lr: 0.0002                      # Adam initial learning rate
+      beta1: 0.5                      # Adam beta1
+      beta2: 0.999                    # Adam beta2
+      n_epochs: 100                   # epochs at the initial LR
+      n_epochs_decay: 100             # then epochs of linear decay towards 0 (lr policy linear)
+      iterations_per_epoch: null      # null: the original epoch of max(|A|, |B|) / batch_size iterations
+      batch_size: 1                   # images per domain per iteration
+      preprocess: resize_and_crop     # resize_and_crop | scale_width_and_crop | crop (no resize)
+      load_size: 286                  # resize target (square for resize_and_crop, width for scale_width_and_crop)
+      crop_size: 256                  # random training crop (square; a multiple of 4)
+      flip: true                      # random horizontal flips
+      sample_images: 2                # held-out day images in the per-epoch sample grid (dvclive)
+    demo:                             # the embedded demo: ~1 min per GAN on 2 CPU cores (issue 4 budget)
+      ngf: 16                         # 1/4 width ...
+      n_blocks: 3                     # ... and 3 blocks: 272,515 generator parameters instead of 11.4 M
+      ndf: 16                         # 1/4 width PatchGAN: 175,089 parameters instead of 2,764,737
+      lr: 0.0008                      # 4x the faithful LR: only 240 iterations (rain learns little at 2e-4)
+      n_epochs: 6                     # 6 epochs at lr, then ...
+      n_epochs_decay: 6               # ... 6 decaying: 12 short epochs ...
+      iterations_per_epoch: 20        # ... of 20 iterations = 240 crops per domain (faithful: 200 x max(|A|, |B|))
+      preprocess: crop                # full-resolution crops: train at the scale we translate at
+      crop_size: 128                  # 1/4 of the faithful crop's pixels
+
+pairs:
+  # Easy/hard pair manifests (issue 4; paper §3.2.1): each sample's hard view is drawn from these views
+  # (relative weights, normalised) so conditions are uniformly distributed in a minibatch (paper §4.2).
+  seed: 0                             # seed of the per-minibatch hard-view draw (recorded in the manifest)
+  robotcar:                           # views: identity | night | rain (a translation must exist for each)
+    hard_views: {identity: 1.0, night: 1.0}              # RobotCar: day or day->night, half each
+  nuscenes:                           # relative weights; 0 drops a view
+    hard_views: {identity: 1.0, night: 1.0, rain: 1.0}   # nuScenes: day, day->night, day->rain, a third each

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from stages import extract, show, synth
+from stages import extract, gan_train, gan_translate, pairs, show, synth
 
 app = typer.Typer(
     name="promptmono",
@@ -19,3 +19,10 @@ app.command("synth")(synth.synth)
 app.command("synth-check")(synth.synth_check)
 app.command("show-metrics")(show.show_metrics)
 app.add_typer(extract.app, name="extract")
+gan = typer.Typer(
+    help="CycleGAN translation of day-clear training images into night / rain (paper Eq. 3).", no_args_is_help=True
+)
+gan.command("train")(gan_train.train)
+gan.command("translate")(gan_translate.translate)
+app.add_typer(gan, name="gan")
+app.command("pairs")(pairs.pairs)

@@ -32,3 +32,33 @@ def load(params: Path, overrides: Optional[list[str]]) -> Params:
 def fail(message: str) -> None:
     typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
     raise typer.Exit(1)
+
+
+def write_metrics(path: Optional[Path], summary: dict) -> None:
+    """Write a stage's summary (timings, figures) as JSON when ``--metrics PATH`` was given."""
+    if path is not None:
+        import json
+
+        from pipeline.utils.atomic import atomic_write_text
+
+        atomic_write_text(path, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+
+
+def read_frames_or_fail(frames: Path):
+    """``(frames.parquet table, metadata)`` of a frame folder, or a one-line error."""
+    from pipeline.data.manifest import ManifestError, read_frames
+
+    try:
+        return read_frames(frames / "frames.parquet")
+    except ManifestError as e:
+        fail(str(e))
+
+
+def translation_key_or_fail(cfg, dataset: Optional[str], target: Optional[str]) -> str:
+    """The ``translation.targets`` key of (dataset, target), or a one-line error."""
+    if not dataset or not target:
+        fail("--dataset and --target are required (or --input/--output for a plain folder)")
+    try:
+        return cfg.target_key(dataset, target)
+    except ConfigError as e:
+        fail(str(e))

@@ -21,6 +21,7 @@ ALLOWED = {
         "pipeline.data",
         "pipeline.synthetic",
     ),
+    "pipeline.translation": ("pipeline",),
     "pipeline.train": ("pipeline",),
     "pipeline.evaluation": ("pipeline",),
     "stages": ("pipeline", "stages"),

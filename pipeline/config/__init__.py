@@ -10,6 +10,7 @@ schema of its own section only. This package imports nothing else of ours.
 
 from pipeline.config.extract import CropSetting, ExtractConfig, NuScenesExtractConfig, RobotCarExtractConfig
 from pipeline.config.loader import ConfigError, apply_override, build, load_params, to_dict
+from pipeline.config.pairs import IDENTITY_VIEW, PairsConfig, PairsDatasetConfig
 from pipeline.config.params import Params
 from pipeline.config.synth import (
     DriveConfig,
@@ -19,19 +20,34 @@ from pipeline.config.synth import (
     SynthProfile,
     WorldConfig,
 )
+from pipeline.config.translation import (
+    SOURCE_CONDITION,
+    TARGET_CONDITIONS,
+    GanProfile,
+    TargetSpec,
+    TranslationConfig,
+)
 
 __all__ = [
     "ConfigError",
     "CropSetting",
     "DriveConfig",
     "ExtractConfig",
+    "GanProfile",
+    "IDENTITY_VIEW",
     "NuScenesExtractConfig",
     "NuScenesSynthConfig",
+    "PairsConfig",
+    "PairsDatasetConfig",
     "Params",
     "RobotCarExtractConfig",
     "RobotCarSynthConfig",
+    "SOURCE_CONDITION",
     "SynthConfig",
     "SynthProfile",
+    "TARGET_CONDITIONS",
+    "TargetSpec",
+    "TranslationConfig",
     "WorldConfig",
     "apply_override",
     "build",

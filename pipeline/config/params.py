@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pipeline.config.extract import ExtractConfig
+from pipeline.config.pairs import PairsConfig
 from pipeline.config.synth import SynthConfig
+from pipeline.config.translation import TranslationConfig
 
 
 @dataclass(frozen=True)
@@ -14,3 +16,5 @@ class Params:
 
     synth: SynthConfig = field(default_factory=SynthConfig)
     extract: ExtractConfig = field(default_factory=ExtractConfig)
+    translation: TranslationConfig = field(default_factory=TranslationConfig)
+    pairs: PairsConfig = field(default_factory=PairsConfig)

@@ -1,0 +1,1 @@
+"""Networks (CycleGAN generator and discriminator; later the depth and pose networks)."""
