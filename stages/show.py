@@ -30,8 +30,8 @@ def show_metrics(
         "metrics"
     ),
 ) -> None:
-    """Print every metrics/*.json (what `make demo` ends with)."""
-    files = sorted(directory.glob("*.json"))
+    """Print every metrics/**/*.json (what `make demo` ends with)."""
+    files = sorted(directory.rglob("*.json"))
     if not files:
         typer.secho(f"error: {directory}: no metric files yet (run `dvc repro` first)", fg="red", err=True)
         raise typer.Exit(1)
