@@ -31,7 +31,8 @@ from pipeline.translation.train import STATE_FILE, checkpoint_name, epoch_indice
 from pipeline.translation.translate import translate_batch, translate_folder
 from tests.conftest import PARAMS
 
-KEYS = Path(__file__).resolve().parents[2] / "shared" / "reference" / "keys"
+# Official state-dict layouts (key names and shapes; copies of shared/reference/keys/cyclegan_*.json).
+KEYS = Path(__file__).resolve().parent / "fixtures" / "keys"
 G9_PARAMS, G6_PARAMS, D_PARAMS = 11_378_179, 7_837_699, 2_764_737
 #: a profile small enough for a test: ~0.01 M parameters, 32x32 crops
 MICRO = GanProfile(ngf=4, n_blocks=1, ndf=4, n_layers_d=2, batch_size=2, preprocess="crop", crop_size=32,
