@@ -19,6 +19,17 @@ SetOption = Annotated[
     ),
 ]
 
+# Shared by the GAN commands (gan train / gan translate).
+DatasetOption = Annotated[Optional[str], typer.Option(help="robotcar | nuscenes (an entry of translation.targets).")]
+TargetOption = Annotated[Optional[str], typer.Option(help="night | rain (an entry of translation.targets).")]
+FramesOption = Annotated[
+    Optional[Path], typer.Option(help="Frame folder written by `promptmono extract` (frames.parquet + images/).")
+]
+MetricsOption = Annotated[Optional[Path], typer.Option(help="Also write the summary (timings, figures) here (JSON).")]
+DeviceOption = Annotated[
+    str, typer.Option(envvar="PROMPTMONO_DEVICE", help="torch device (cpu, cuda, cuda:1). Machine-local.")
+]
+
 
 def load(params: Path, overrides: Optional[list[str]]) -> Params:
     """Load params or exit with a one-line error that names the key and the fix."""

@@ -65,8 +65,15 @@ def robotcar(
     if setting not in cfg.settings:
         fail(f"--setting {setting!r}: unknown; defined in extract.robotcar.settings: {sorted(cfg.settings)}")
     try:
-        summary = run_extract(cfg, Path(root or cfg.root), setting, out, workers or cfg.workers, skip_corrupt,
-                              params_used=_result_params(cfg))
+        summary = run_extract(
+            cfg,
+            Path(root or cfg.root),
+            setting,
+            out,
+            workers or cfg.workers,
+            skip_corrupt,
+            params_used=_result_params(cfg),
+        )
     except (DataError, ConfigError) as e:
         fail(str(e))
     typer.echo(format_summary(summary))
@@ -91,8 +98,9 @@ def nuscenes(
     p = load(params, set_)
     cfg = p.extract.nuscenes
     try:
-        summary = run_extract(cfg, Path(root or cfg.root), out, workers or cfg.workers, skip_corrupt,
-                              params_used=_result_params(cfg))
+        summary = run_extract(
+            cfg, Path(root or cfg.root), out, workers or cfg.workers, skip_corrupt, params_used=_result_params(cfg)
+        )
     except (DataError, ConfigError) as e:
         fail(str(e))
     _print_summary(summary)

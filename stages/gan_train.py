@@ -7,29 +7,24 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
 from stages.common import (
+    DatasetOption,
+    DeviceOption,
+    FramesOption,
+    MetricsOption,
     ParamsOption,
     SetOption,
+    TargetOption,
     fail,
     load,
     read_frames_or_fail,
     translation_key_or_fail,
     write_metrics,
 )
-
-DatasetOption = Annotated[Optional[str], typer.Option(help="robotcar | nuscenes (an entry of translation.targets).")]
-TargetOption = Annotated[Optional[str], typer.Option(help="night | rain (an entry of translation.targets).")]
-FramesOption = Annotated[
-    Optional[Path], typer.Option(help="Frame folder written by `promptmono extract` (frames.parquet + images/).")
-]
-MetricsOption = Annotated[Optional[Path], typer.Option(help="Also write the summary (timings, figures) here (JSON).")]
-DeviceOption = Annotated[
-    str, typer.Option(envvar="PROMPTMONO_DEVICE", help="torch device (cpu, cuda, cuda:1). Machine-local.")
-]
 
 
 def train(
@@ -76,10 +71,12 @@ def train(
             f"{key}: {len(dom.a_train)} day-clear vs {len(dom.b_train)} {target} train images, profile "
             f"{cfg.profile}: {json.dumps(to_dict(prof), sort_keys=True)}"
         )
-        summary = run_train(prof, dom, out, seed=cfg.seed, target=target, meta=meta, resume=resume,
-                            device=device, progress=typer.echo)
+        summary = run_train(
+            prof, dom, out, seed=cfg.seed, target=target, meta=meta, resume=resume, device=device, progress=typer.echo
+        )
     except (ConfigError, DataError, ImageError) as e:
         fail(str(e))
     write_metrics(metrics, summary)
-    typer.echo(json.dumps({k: summary[k] for k in ("seconds", "train_images_per_second", "heldout") if k in summary},
-                          indent=2))
+    typer.echo(
+        json.dumps({k: summary[k] for k in ("seconds", "train_images_per_second", "heldout") if k in summary}, indent=2)
+    )

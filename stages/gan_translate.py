@@ -9,24 +9,19 @@ from typing import Annotated, Optional
 import typer
 
 from stages.common import (
+    DatasetOption,
+    DeviceOption,
+    FramesOption,
+    MetricsOption,
     ParamsOption,
     SetOption,
+    TargetOption,
     fail,
     load,
     read_frames_or_fail,
     translation_key_or_fail,
     write_metrics,
 )
-
-DatasetOption = Annotated[Optional[str], typer.Option(help="robotcar | nuscenes (an entry of translation.targets).")]
-TargetOption = Annotated[Optional[str], typer.Option(help="night | rain (an entry of translation.targets).")]
-FramesOption = Annotated[
-    Optional[Path], typer.Option(help="Frame folder written by `promptmono extract` (frames.parquet + images/).")
-]
-MetricsOption = Annotated[Optional[Path], typer.Option(help="Also write the summary (timings, figures) here (JSON).")]
-DeviceOption = Annotated[
-    str, typer.Option(envvar="PROMPTMONO_DEVICE", help="torch device (cpu, cuda, cuda:1). Machine-local.")
-]
 
 
 def translate(
