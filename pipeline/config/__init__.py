@@ -10,6 +10,8 @@ schema of its own section only. This package imports nothing else of ours.
 
 from pipeline.config.extract import CropSetting, ExtractConfig, NuScenesExtractConfig, RobotCarExtractConfig
 from pipeline.config.loader import ConfigError, apply_override, build, load_params, to_dict
+from pipeline.config.loss import LossConfig
+from pipeline.config.model import ModelConfig, PoseConfig
 from pipeline.config.pairs import IDENTITY_VIEW, PairsConfig, PairsDatasetConfig
 from pipeline.config.params import Params
 from pipeline.config.synth import (
@@ -20,6 +22,7 @@ from pipeline.config.synth import (
     SynthProfile,
     WorldConfig,
 )
+from pipeline.config.train import AugmentConfig, TrainConfig, TrainProfile
 from pipeline.config.translation import (
     SOURCE_CONDITION,
     TARGET_CONDITIONS,
@@ -29,6 +32,12 @@ from pipeline.config.translation import (
 )
 
 __all__ = [
+    "AugmentConfig",
+    "LossConfig",
+    "ModelConfig",
+    "PoseConfig",
+    "TrainConfig",
+    "TrainProfile",
     "ConfigError",
     "CropSetting",
     "DriveConfig",

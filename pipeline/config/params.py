@@ -5,8 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pipeline.config.extract import ExtractConfig
+from pipeline.config.loss import LossConfig
+from pipeline.config.model import ModelConfig, PoseConfig
 from pipeline.config.pairs import PairsConfig
 from pipeline.config.synth import SynthConfig
+from pipeline.config.train import TrainConfig
 from pipeline.config.translation import TranslationConfig
 
 
@@ -18,3 +21,7 @@ class Params:
     extract: ExtractConfig = field(default_factory=ExtractConfig)
     translation: TranslationConfig = field(default_factory=TranslationConfig)
     pairs: PairsConfig = field(default_factory=PairsConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    pose: PoseConfig = field(default_factory=PoseConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)

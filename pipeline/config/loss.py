@@ -1,0 +1,27 @@
+"""Schema of the ``loss`` section (paper Eq. 1-2, 7-9, 14-15; Monodepth2 defaults)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from pipeline.config.loader import ConfigError
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    photometric_weight: float = 1.0  # lambda_p (Eq. 14)
+    sd_weight: float = 4.0  # lambda_sd: self-distillation (Eq. 9); 0 switches L_sd off (Table 3)
+    smoothness_weight: float = 0.001  # lambda_smooth, divided by 2^s per scale as in Monodepth2
+    velocity_weight: float = 0.0  # weak velocity supervision (the paper's "v" rows); 0 = off
+    ssim_alpha: float = 0.85  # alpha of pe (Eq. 2)
+    automask: bool = True  # Monodepth2 auto-masking of static pixels
+    min_reprojection: bool = True  # per-pixel minimum over sources (Eq. 1); false: average
+    sd_norm: Literal["mse", "l1"] = "mse"  # Eq. 9 ||1/D^h - 1/D^e||_2 read as the per-pixel mean squared error
+
+    def __post_init__(self) -> None:
+        for name in ("photometric_weight", "sd_weight", "smoothness_weight", "velocity_weight"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"loss.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0 <= self.ssim_alpha <= 1:
+            raise ConfigError(f"loss.ssim_alpha must be in [0, 1], got {self.ssim_alpha}")
