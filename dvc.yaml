@@ -183,6 +183,57 @@ stages:
       outs:
         - data/pairs/${item}.parquet
 
+  train:
+    foreach: [robotcar, nuscenes]
+    do:
+      desc: PromptMono training of ${item} (siamese easy/hard pass, L_p + L_sd + smoothness [+ velocity]; issue 5).
+      cmd: python -m stages train --dataset ${item} --frames data/interim/${item} --pairs data/pairs/${item}.parquet --out models/promptmono/${item} --checkpoints models/checkpoints/promptmono-${item} --metrics metrics/train/${item}.json
+      deps:
+        - data/pairs/${item}.parquet
+        - data/interim/${item}/frames.parquet
+        - data/interim/${item}/images
+        - data/translated/${item}
+        - pipeline/train
+        - pipeline/models/resnet.py
+        - pipeline/models/encoder.py
+        - pipeline/models/depth_decoder.py
+        - pipeline/models/gcpa.py
+        - pipeline/models/promptir.py
+        - pipeline/models/pose.py
+        - pipeline/models/depth_net.py
+        - pipeline/models/checkpoint.py
+        - pipeline/geometry/warp.py
+        - pipeline/losses
+        - pipeline/data/pairs.py
+        - pipeline/data/manifest.py
+        - pipeline/utils/atomic.py
+        - pipeline/utils/hashing.py
+        - pipeline/config/loader.py
+        - pipeline/config/model.py
+        - pipeline/config/loss.py
+        - pipeline/config/train.py
+        - stages/train.py
+      params:
+        - model
+        - pose
+        - loss
+        - train.seed
+        - train.profile
+        - train.profiles
+        - train.data
+        - train.augment
+        - train.amp
+        - train.cpu_bf16
+        - train.deterministic
+      outs:
+        - models/promptmono/${item}
+        - models/checkpoints/promptmono-${item}:
+            cache: false
+            persist: true
+      metrics:
+        - metrics/train/${item}.json:
+            cache: false
+
 plots:
   - data/raw/synthetic/preview.png
   - models/cyclegan/robotcar-night/dvclive/plots/images
@@ -194,3 +245,9 @@ plots:
       x: step
   - models/cyclegan/nuscenes-rain/dvclive/plots/metrics:
       x: step
+  - models/promptmono/robotcar/dvclive/plots/metrics:
+      x: step
+  - models/promptmono/nuscenes/dvclive/plots/metrics:
+      x: step
+  - models/promptmono/robotcar/dvclive/plots/images
+  - models/promptmono/nuscenes/dvclive/plots/images

@@ -146,3 +146,94 @@ pairs:
     hard_views: {identity: 1.0, night: 1.0}              # RobotCar: day or day->night, half each
   nuscenes:                           # relative weights; 0 drops a view
     hard_views: {identity: 1.0, night: 1.0, rain: 1.0}   # nuScenes: day, day->night, day->rain, a third each
+
+model:
+  # The depth network (issue 5; paper §3.3). Table 3/4 ablations: gcpa false (baseline decoder),
+  # cgpb false (GCPA without CGPB), prompt pgm_pim (PromptIR's PGM+PIM at the same place).
+  encoder_layers: 18                  # 18 | 50 (paper Tables 1-2 backbones)
+  pretrained: null                    # torchvision ImageNet file (resnet18-f37072fd.pth); null = random init (no
+                                      # download here: the demo trains from scratch)
+  monodepth2_weights: null            # a Monodepth2 weights folder (encoder.pth, depth.pth[, pose*.pth]) to start from
+  gcpa: true                          # one prompt module at the deepest decoder level (Eq. 15)
+  prompt: gcpa                        # gcpa | pgm_pim
+  cgpb: true                          # content-gated perception block (Eq. 11)
+  num_prompts: 5                      # N (models.md §5: 1.10 M parameters at C=256 for N=5)
+  prompt_size: [8, 16]                # stored prompt H, W (1/32 of 256x512), resized to any feature size
+  heads: 8                            # k of Eq. 12
+  ffn_expansion: 2.66                 # GDFN width (Restormer)
+  pgm_prompt_dim: 64                  # PGM+PIM: 64-ch prompts, 5 of them, 32x32 -> 1.70 M (the paper's 1.7M)
+  pgm_prompt_len: 5
+  pgm_prompt_size: [32, 32]
+  upsample: nearest                   # Monodepth2's decoder (the paper's Eq. 15 prose says bilinear)
+  scales: [0, 1, 2, 3]
+  min_depth: 0.1
+  max_depth: 100.0
+  init_depth_m: 10.0                  # disparity-head bias: the untrained net predicts ~10 m (null: Monodepth2 init)
+
+pose:
+  source: learned                     # learned (paper: Monodepth2 pose net) | gt (dataset VO/INS/ego poses)
+  encoder_layers: 18
+  pretrained: null
+  output_scale: 0.01                  # Monodepth2
+  identity_init: true                 # last pose conv x1e-3: the untrained net predicts ~no motion
+
+loss:
+  photometric_weight: 1.0             # lambda_p (Eq. 14)
+  sd_weight: 4.0                      # lambda_sd; 0 = no self-distillation (Table 3)
+  smoothness_weight: 0.001            # lambda_smooth (/ 2^s per scale)
+  velocity_weight: 0.0                # weak velocity supervision (the paper's "v" rows); 0 = off
+  ssim_alpha: 0.85
+  automask: true
+  min_reprojection: true
+  sd_norm: mse                        # Eq. 9 as the per-pixel mean squared error (mse | l1)
+
+train:
+  seed: 0
+  profile: demo                       # paper | bench | demo (the embedded default must fit make demo's budget)
+  data: translated                    # translated (day + translations, the paper) | day | night (Table 1 rows)
+  resume: true                        # continue from the checkpoint folder's last.pt when it belongs to this run
+  workers: 0                          # data-loading processes (0 = main process); results do not depend on it
+  amp: true                           # CUDA: bf16 autocast + channels_last
+  cpu_bf16: false
+  deterministic: true
+  threads: null
+  augment:                            # Monodepth2 (same draw for all frames of a sample)
+    colour_probability: 0.5
+    brightness: [0.8, 1.2]
+    contrast: [0.8, 1.2]
+    saturation: [0.8, 1.2]
+    hue: [-0.1, 0.1]
+    flip_probability: 0.5
+  profiles:
+    paper:                            # paper §4.2: 20 epochs, batch 16, 1e-4 -> 1e-5 for the last 5 epochs
+      size: {robotcar: [512, 256], nuscenes: [576, 320]}
+      epochs: 20
+      batch_size: 16
+      lr: 0.0001
+      lr_final: 0.00001
+      final_epochs: 5
+      checkpoint_every: 500
+      log_every: 20
+      preview_every: 500
+    bench:                            # a longer synthetic run for issue 6's comparison table
+      size: {robotcar: [192, 96], nuscenes: [192, 96]}
+      epochs: 20
+      batch_size: 8
+      steps_per_epoch: 40
+      lr: 0.0001
+      lr_final: 0.00001
+      final_epochs: 5
+      checkpoint_every: 100
+      log_every: 10
+      preview_every: 200
+    demo:                             # make demo on 2 CPU cores
+      size: {robotcar: [192, 96], nuscenes: [192, 96]}
+      epochs: 6
+      batch_size: 8
+      steps_per_epoch: 10
+      lr: 0.0001
+      lr_final: 0.00001
+      final_epochs: 1
+      checkpoint_every: 20
+      log_every: 5
+      preview_every: 30

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from stages import extract, gan_train, gan_translate, pairs, show, synth
+from stages import extract, gan_train, gan_translate, pairs, show, summary, synth, train
 
 app = typer.Typer(
     name="promptmono",
@@ -26,3 +26,5 @@ gan.command("train")(gan_train.train)
 gan.command("translate")(gan_translate.translate)
 app.add_typer(gan, name="gan")
 app.command("pairs")(pairs.pairs)
+app.command("summary")(summary.summary)
+app.command("train")(train.train)

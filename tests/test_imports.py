@@ -14,6 +14,7 @@ ALLOWED = {
     "pipeline.geometry": (),
     "pipeline.data": ("pipeline.geometry", "pipeline.utils", "pipeline.config", "pipeline.data"),
     "pipeline.models": ("pipeline.geometry", "pipeline.utils", "pipeline.config", "pipeline.models"),
+    "pipeline.losses": ("pipeline.geometry", "pipeline.utils", "pipeline.config", "pipeline.losses"),
     "pipeline.synthetic": (
         "pipeline.geometry",
         "pipeline.utils",

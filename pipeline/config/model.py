@@ -61,7 +61,7 @@ class PoseConfig:
     encoder_layers: Literal[18, 50] = 18
     pretrained: Optional[str] = None  # torchvision ImageNet file; conv1 is repeated over the 2 frames and halved
     output_scale: float = 0.01  # Monodepth2's 0.01 on the pose decoder output
-    zero_init: bool = True  # last pose conv zero-initialised: the untrained net predicts the identity motion
+    identity_init: bool = True  # last pose conv scaled by IDENTITY_INIT_SCALE: ~no motion before training
 
     def __post_init__(self) -> None:
         if self.output_scale <= 0:

@@ -1,0 +1,68 @@
+"""Schema of the ``eval`` section: depth evaluation on the extracted test frames (paper Tables 1-2).
+
+``protocols`` names the evaluation preset per dataset (the order of masking, median scaling, clamping and
+capping differs between the papers the tables copy numbers from; ``pipeline/evaluation/protocols.py``
+documents each one and its source). ``caps_m`` are the "Max depth" columns: RobotCar 40 m and 60 m
+(Table 1, ADDS), nuScenes 80 m (Table 2, md4all). ``scaling: none`` evaluates metric depth without the
+per-image median ratio (velocity-supervised or GT-pose models, md4all's raw numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from pipeline.config.loader import ConfigError
+
+#: the presets of ``pipeline.evaluation.protocols.PROTOCOLS`` (a test keeps the two lists equal)
+ProtocolName = Literal["robotcar_adds", "robotcar_rnw", "nuscenes_md4all"]
+#: per-distance abs_rel curve: bins of this width from 0 up to the largest published cap (md4all's 80 m)
+BIN_WIDTH_M = 5.0
+BINS_MAX_M = 80.0
+
+
+def _default_bins() -> tuple[float, ...]:
+    count = int(BINS_MAX_M / BIN_WIDTH_M)
+    return tuple(BIN_WIDTH_M * i for i in range(count + 1))
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    protocols: dict[str, ProtocolName] = field(
+        default_factory=lambda: {"robotcar": "robotcar_adds", "nuscenes": "nuscenes_md4all"}
+    )  # dataset -> preset (robotcar_rnw: the RNW/STEPS order for the M* rows; needs the Mstar crop)
+    caps_m: dict[str, tuple[float, ...]] = field(
+        default_factory=lambda: {"robotcar": (40.0, 60.0), "nuscenes": (80.0,)}
+    )  # dataset -> "Max depth" caps in metres (whole numbers: they name the metrics, e.g. night.60m.abs_rel)
+    scaling: Literal["median", "none"] = "median"  # none: metric models (velocity-supervised / GT poses)
+    batch_size: int = 8  # images per forward pass (results do not depend on it)
+    bins_m: tuple[float, ...] = field(default_factory=_default_bins)  # distance bin edges of the abs_rel curve
+    qualitative_per_condition: int = 2  # (input, prediction, GT) rows per condition in the figure
+    mean_depth_baseline: bool = True  # also score the leave-one-out per-pixel mean GT depth
+
+    def __post_init__(self) -> None:
+        if self.batch_size < 1:
+            raise ConfigError(f"eval.batch_size must be >= 1, got {self.batch_size}")
+        if self.qualitative_per_condition < 0:
+            raise ConfigError(f"eval.qualitative_per_condition must be >= 0, got {self.qualitative_per_condition}")
+        for dataset, caps in self.caps_m.items():
+            if not caps:
+                raise ConfigError(f"eval.caps_m.{dataset}: give at least one cap")
+            if any(c <= 0 or c != int(c) for c in caps):
+                raise ConfigError(f"eval.caps_m.{dataset}: caps must be positive whole metres, got {list(caps)}")
+            if len(set(caps)) != len(caps):
+                raise ConfigError(f"eval.caps_m.{dataset}: duplicate caps {list(caps)}")
+        edges = list(self.bins_m)
+        if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])) or edges[0] < 0:
+            raise ConfigError(f"eval.bins_m: expected >= 2 increasing edges from >= 0, got {edges}")
+
+    def protocol_of(self, dataset: str) -> str:
+        if dataset not in self.protocols:
+            raise ConfigError(f"eval.protocols: no protocol for dataset {dataset!r}; have {sorted(self.protocols)}")
+        return self.protocols[dataset]
+
+    def caps_of(self, dataset: str) -> tuple[float, ...]:
+        """The caps of ``dataset``, ascending."""
+        if dataset not in self.caps_m:
+            raise ConfigError(f"eval.caps_m: no caps for dataset {dataset!r}; have {sorted(self.caps_m)}")
+        return tuple(sorted(self.caps_m[dataset]))

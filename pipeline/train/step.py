@@ -1,0 +1,112 @@
+"""One training step's losses (paper §3.2.2 and §3.4): the siamese pass and Eq. 14.
+
+- The hard view ``I^h_t`` goes through the depth net with gradients; the easy view ``I^e_t`` through
+  the same net without (``torch.no_grad``, §3.2.2: "the easy branch ... does not require gradient
+  computation"), only when L_sd is on and the batch holds a translated sample.
+- Poses ``T_{t->t'}`` come from the easy target and source frames (§3.2.2): the Monodepth2 pose net on
+  the jittered easy frames (pairs in time order; the source-before-target transform is inverted), or
+  the dataset's poses when ``pose.source: gt``.
+- Photometric loss (Eq. 7-8 with Eq. 1-2): the un-jittered easy sources are warped into the target
+  with the hard-view depth, every scale's disparity upsampled bilinearly to the full input size
+  (Monodepth2), per-pixel minimum over sources and auto-masking.
+- L_sd (Eq. 9) between the scaled disparities (1/D) of the hard and easy branch at every scale, for
+  translated samples only. Smoothness (Eq. 16) on the native-resolution disparity of scale s with the
+  easy target at that scale, weighted lambda_smooth / 2^s (Monodepth2).
+- Eq. 14: ``L = 1/S sum_s (lp L_p^s + lsd L_sd^s + lsmooth L_smooth^s)``, plus the weak velocity term
+  ``lv |‖t‖ - v dt|`` once per step when ``loss.velocity_weight > 0`` and the pose is learned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from pipeline.config import LossConfig, ModelConfig
+from pipeline.geometry.warp import disp_to_depth, relative_pose, transformation_from_parameters, warp
+from pipeline.losses import edge_aware_smoothness, reprojection_loss, self_distillation_loss, velocity_loss
+
+#: source slots of a sample: index into the (target, prev, next) stack -> Monodepth2 frame id
+SOURCES = {1: -1, 2: 1}
+
+
+@dataclass
+class StepOutput:
+    loss: torch.Tensor
+    logs: dict[str, float]
+    disp: torch.Tensor  # (B, 1, H, W) hard-view disparity at scale 0 (for previews)
+
+
+def source_poses(batch: dict, pose_net, pose_source: str) -> tuple[dict[int, torch.Tensor], list[torch.Tensor]]:
+    """``{slot: T_source_target (B, 4, 4)}`` and the predicted translations (learned pose only)."""
+    if pose_source == "gt":
+        t_world = batch["T_world_cam"]
+        return {s: relative_pose(t_world[:, 0], t_world[:, s]).float() for s in SOURCES}, []
+    frames = batch["easy_aug"]
+    out, translations = {}, []
+    for s, frame_id in SOURCES.items():
+        if frame_id < 0:  # Monodepth2 pairing: (source, target), inverted
+            axisangle, translation = pose_net(frames[:, s], frames[:, 0])
+        else:
+            axisangle, translation = pose_net(frames[:, 0], frames[:, s])
+        out[s] = transformation_from_parameters(axisangle.float(), translation.float(), invert=frame_id < 0)
+        translations.append(translation.float())
+    return out, translations
+
+
+def training_losses(
+    batch: dict,
+    depth_net,
+    pose_net,
+    model_cfg: ModelConfig,
+    loss_cfg: LossConfig,
+    pose_source: str,
+    generator: torch.Generator | None = None,
+    easy_net=None,
+) -> StepOutput:
+    """The total loss of one batch (already on the device). ``easy_net``: the module to run the easy
+    branch with (the unwrapped net under DDP); defaults to ``depth_net``."""
+    easy = batch["easy"]
+    target, height, width = easy[:, 0], easy.shape[-2], easy.shape[-1]
+    translated = batch["translated"]
+    disps = depth_net(batch["hard"])
+    use_sd = loss_cfg.sd_weight > 0 and bool(translated.any())
+    easy_disps = None
+    if use_sd:
+        with torch.no_grad():
+            easy_disps = (easy_net or depth_net)(batch["easy_aug"][:, 0])
+    poses, translations = source_poses(batch, pose_net, pose_source)
+    sources = [easy[:, s] for s in SOURCES]
+    logs: dict[str, float] = {}
+    total = torch.zeros((), device=easy.device)
+    for s in model_cfg.scales:
+        disp = disps[s].float()
+        full = F.interpolate(disp, size=(height, width), mode="bilinear", align_corners=False)
+        _, depth = disp_to_depth(full, model_cfg.min_depth, model_cfg.max_depth)
+        warped = [warp(src, depth, poses[slot], batch["K"], batch["inv_K"])[0] for src, slot in zip(sources, SOURCES)]
+        lp, _, _ = reprojection_loss(
+            target, warped, sources, loss_cfg.ssim_alpha, automask=loss_cfg.automask,
+            min_reprojection=loss_cfg.min_reprojection, generator=generator,
+        )
+        image_s = target if s == 0 else F.interpolate(target, size=disp.shape[-2:], mode="area")
+        smooth = edge_aware_smoothness(disp, image_s)
+        term = loss_cfg.photometric_weight * lp + loss_cfg.smoothness_weight / (2**s) * smooth
+        logs[f"photometric/{s}"] = float(lp.detach())
+        logs[f"smoothness/{s}"] = float(smooth.detach())
+        if use_sd:
+            scaled_h, _ = disp_to_depth(disp, model_cfg.min_depth, model_cfg.max_depth)
+            scaled_e, _ = disp_to_depth(easy_disps[s].float(), model_cfg.min_depth, model_cfg.max_depth)
+            sd = self_distillation_loss(scaled_h, scaled_e, translated, loss_cfg.sd_norm)
+            term = term + loss_cfg.sd_weight * sd
+            logs[f"distillation/{s}"] = float(sd.detach())
+        total = total + term
+    total = total / len(model_cfg.scales)
+    if loss_cfg.velocity_weight > 0 and translations:
+        targets = batch["translation_m"]
+        vel = sum(velocity_loss(t, targets[:, i]) for i, t in enumerate(translations)) / len(translations)
+        total = total + loss_cfg.velocity_weight * vel
+        logs["velocity"] = float(vel.detach())
+        logs["translation_m"] = float(torch.stack([t.norm(dim=1) for t in translations]).mean().detach())
+    logs["total"] = float(total.detach())
+    return StepOutput(total, logs, disps[0].detach())

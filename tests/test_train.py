@@ -1,0 +1,284 @@
+"""The training stage (issue 5): sampler, augmentation, dataset, the siamese step, the CLI run,
+determinism, exact resume after SIGKILL and a 2-process torchrun (gloo) run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.config import AugmentConfig, LossConfig, ModelConfig, load_params
+from pipeline.train.augment import colour_jitter, draw_augmentation, flip_pose, hsv_to_rgb, rgb_to_hsv
+from pipeline.train.sampler import epoch_batches
+from tests.conftest import PARAMS, REPO, TINY_TRAIN
+
+
+def _train_args(inp: dict, out: Path, ckpt: Path, *extra: str) -> list[str]:
+    return ["train", "--dataset", "robotcar", "--frames", str(inp["frames"]), "--pairs", str(inp["pairs"]),
+            "--out", str(out), "--checkpoints", str(ckpt), "--device", "cpu", "--params", str(PARAMS),
+            *TINY_TRAIN, *extra]
+
+
+def _state(path: Path) -> dict:
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def _same_weights(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+# --------------------------------------------------------------------------------------------------
+# Pure parts
+# --------------------------------------------------------------------------------------------------
+
+
+def test_epoch_batches_are_deterministic_balanced_and_cover_the_samples():
+    probs = {"identity": 0.5, "night": 0.5}
+    a = epoch_batches(10, 4, epoch=3, seed=1, view_seed=2, probabilities=probs)
+    assert a == epoch_batches(10, 4, epoch=3, seed=1, view_seed=2, probabilities=probs)
+    assert a != epoch_batches(10, 4, epoch=4, seed=1, view_seed=2, probabilities=probs)
+    assert len(a) == 2 and all(len(b) == 4 for b in a)  # drop_last
+    rows = [r for b in a for r, _, _ in b]
+    assert len(set(rows)) == 8  # a permutation: no sample twice in an epoch
+    assert all(Counter(v for _, v, _ in b) == {"identity": 2, "night": 2} for b in a)
+    longer = epoch_batches(10, 4, epoch=0, seed=1, view_seed=2, probabilities=probs, steps_per_epoch=7)
+    assert len(longer) == 7
+
+
+def test_hsv_round_trip_and_jitter_identity():
+    img = torch.rand(2, 3, 8, 9, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(hsv_to_rgb(rgb_to_hsv(img)), img, atol=1e-5)
+    neutral = (("brightness", 1.0), ("contrast", 1.0), ("saturation", 1.0), ("hue", 0.0))
+    assert torch.allclose(colour_jitter(img, neutral), img, atol=1e-5)
+    bright = colour_jitter(img, (("brightness", 1.2),))
+    assert torch.allclose(bright, (img * 1.2).clamp(0, 1))
+    grey = colour_jitter(img, (("saturation", 0.0),))
+    assert torch.allclose(grey[:, 0], grey[:, 1], atol=1e-6) and torch.allclose(grey[:, 1], grey[:, 2], atol=1e-6)
+
+
+def test_augmentation_draw_probabilities():
+    cfg = AugmentConfig()
+    draws = [draw_augmentation(cfg, np.random.default_rng([0, i])) for i in range(400)]
+    assert 0.4 < np.mean([d.flip for d in draws]) < 0.6
+    assert 0.4 < np.mean([d.colour is not None for d in draws]) < 0.6
+    assert draw_augmentation(cfg, np.random.default_rng(0), enabled=False).colour is None
+
+
+def test_flipped_pose_explains_the_mirrored_motion():
+    """A point seen by the flipped cameras is the mirror (x -> -x) of the point in the original ones."""
+    rng = np.random.default_rng(0)
+    from pipeline.geometry.transforms import euler_to_matrix
+
+    poses = []
+    for _ in range(2):
+        t = np.eye(4)
+        t[:3, :3] = euler_to_matrix(*rng.normal(0, 0.1, 3))
+        t[:3, 3] = rng.normal(0, 1, 3)
+        poses.append(t)
+    rel = np.linalg.inv(poses[1]) @ poses[0]
+    rel_f = np.linalg.inv(flip_pose(poses[1])) @ flip_pose(poses[0])
+    p = np.array([1.0, -0.5, 8.0, 1.0])
+    s = np.diag([-1.0, 1, 1, 1])
+    assert np.allclose(rel_f @ (s @ p), s @ (rel @ p))
+
+
+def test_dataset_item_shapes_and_flip_mirrors_intrinsics(tiny_robotcar):
+    from pipeline.data.manifest import read_frames
+    from pipeline.data.pairs import read_pairs
+    from pipeline.train.dataset import TrainDataset
+    from pipeline.train.samples import training_table
+
+    frames, _ = read_frames(tiny_robotcar["frames"] / "frames.parquet")
+    pairs, meta = read_pairs(tiny_robotcar["pairs"])
+    table, poses, probs, hard = training_table("translated", pairs, meta, frames, tiny_robotcar["frames"])
+    assert probs == {"identity": 0.5, "night": 0.5} and len(table) == len(pairs)
+    never = AugmentConfig(colour_probability=0.0, flip_probability=0.0)
+    always = AugmentConfig(colour_probability=0.0, flip_probability=1.0)
+    plain = TrainDataset(table, poses, hard, (96, 64), never, 0)[(0, "night", 0)]
+    flipped = TrainDataset(table, poses, hard, (96, 64), always, 0)[(0, "night", 0)]
+    assert plain["hard"].shape == (3, 64, 96) and plain["easy"].shape == (3, 3, 64, 96)
+    assert plain["translated"] and not TrainDataset(table, poses, hard, (96, 64), never, 0)[(0, "identity", 0)][
+        "translated"]
+    assert torch.equal(flipped["easy"], plain["easy"].flip(-1))
+    assert flipped["K"][0, 2] == pytest.approx(95 - plain["K"][0, 2].item())
+    # K scaled from 512x256 with pixel centres at integers
+    assert plain["K"][0, 0] == pytest.approx(table["fx"][0] * 96 / 512, rel=1e-6)
+    night_only = training_table("night", pairs, meta, frames, tiny_robotcar["frames"])
+    assert night_only[2] == {"identity": 1.0} and night_only[0]["easy_target"].str.contains("2014-12-16").all()
+
+
+# --------------------------------------------------------------------------------------------------
+# The siamese step
+# --------------------------------------------------------------------------------------------------
+
+
+def _batch(tiny_robotcar, views=("night", "identity")):
+    from pipeline.data.manifest import read_frames
+    from pipeline.data.pairs import read_pairs
+    from pipeline.train.dataset import TrainDataset
+    from pipeline.train.samples import training_table
+
+    frames, _ = read_frames(tiny_robotcar["frames"] / "frames.parquet")
+    pairs, meta = read_pairs(tiny_robotcar["pairs"])
+    table, poses, _, hard = training_table("translated", pairs, meta, frames, tiny_robotcar["frames"])
+    ds = TrainDataset(table, poses, hard, (96, 64), AugmentConfig(), 0)
+    items = [ds[(i, v, 0)] for i, v in enumerate(views)]
+    return {k: torch.stack([it[k] for it in items]) for k in items[0]}
+
+
+def test_easy_branch_gets_no_gradient_and_sd_is_zero_for_identical_views(tiny_robotcar):
+    from pipeline.models.depth_net import DepthNet
+    from pipeline.train.step import training_losses
+
+    torch.manual_seed(0)
+    net = DepthNet(ModelConfig())
+    batch = _batch(tiny_robotcar)
+    batch["hard"] = batch["hard"].clone().requires_grad_(True)
+    batch["easy_aug"] = batch["easy_aug"].clone().requires_grad_(True)
+    out = training_losses(batch, net, None, ModelConfig(), LossConfig(), "gt")
+    out.loss.backward()
+    assert batch["hard"].grad is not None and batch["hard"].grad.abs().sum() > 0
+    assert batch["easy_aug"].grad is None  # the easy branch and the GT pose touch no gradient
+    # the stand-in translations are copies of the day images: L_sd must be exactly zero
+    assert all(out.logs[f"distillation/{s}"] == 0.0 for s in range(4))
+    assert np.isfinite(out.logs["total"])
+
+
+def test_velocity_term_pulls_the_learned_translation_towards_the_ego_motion(tiny_robotcar):
+    from pipeline.config import PoseConfig
+    from pipeline.models.depth_net import DepthNet
+    from pipeline.models.pose import PoseNet
+    from pipeline.train.step import training_losses
+
+    torch.manual_seed(0)
+    net, pose = DepthNet(ModelConfig(gcpa=False)), PoseNet(PoseConfig())
+    batch = _batch(tiny_robotcar, ("identity", "identity"))
+    opt = torch.optim.Adam(pose.parameters(), lr=1e-3)
+    loss_cfg = LossConfig(velocity_weight=1.0, photometric_weight=0.0, smoothness_weight=0.0, sd_weight=0.0)
+    logs = []
+    for _ in range(15):
+        out = training_losses(batch, net, pose, ModelConfig(gcpa=False), loss_cfg, "learned")
+        opt.zero_grad()
+        out.loss.backward()
+        opt.step()
+        logs.append(out.logs)
+    assert logs[0]["translation_m"] < 1e-3  # identity-initialised pose head: ~no motion at start
+    assert logs[-1]["velocity"] < 0.5 * logs[0]["velocity"]
+    assert logs[-1]["translation_m"] > 0.3 * float(batch["translation_m"].mean())
+
+
+# --------------------------------------------------------------------------------------------------
+# The stage: run, determinism, resume after SIGKILL, torchrun
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def first_run(runner, tiny_robotcar, tmp_path_factory):
+    from stages.cli import app
+
+    root = tmp_path_factory.mktemp("train_run")
+    result = runner.invoke(app, _train_args(tiny_robotcar, root / "out", root / "ckpt", "--metrics",
+                                            str(root / "metrics.json")))
+    assert result.exit_code == 0, result.output
+    return root
+
+
+def test_train_stage_writes_model_summary_and_checkpoint(first_run):
+    import json
+
+    from pipeline.train.state import read_model
+
+    model = read_model(first_run / "out" / "model.pt")
+    assert model["dataset"] == "robotcar" and model["size"] == [96, 64] and model["steps"] == 6
+    assert any(k.startswith("decoder.prompt.") for k in model["depth"])  # GCPA on by default
+    summary = json.loads((first_run / "out" / "train.json").read_text())
+    assert summary["steps"] == 6 and len(summary["curve"]) == 6 and summary["pose_source"] in ("learned", "gt")
+    assert (first_run / "ckpt" / "last.pt").is_file()
+    assert (first_run / "out" / "dvclive" / "metrics.json").is_file()
+    assert json.loads((first_run / "metrics.json").read_text())["steps"] == 6
+
+
+def test_two_runs_with_the_same_params_give_identical_weights(runner, tiny_robotcar, first_run, tmp_path):
+    from stages.cli import app
+
+    result = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt"))
+    assert result.exit_code == 0, result.output
+    a, b = _state(first_run / "out" / "model.pt"), _state(tmp_path / "out" / "model.pt")
+    assert _same_weights(a["depth"], b["depth"])
+    other = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "o2", tmp_path / "c2", "--set", "train.seed=1"))
+    assert other.exit_code == 0
+    assert not _same_weights(a["depth"], _state(tmp_path / "o2" / "model.pt")["depth"])
+
+
+def test_a_finished_checkpoint_of_other_params_is_not_resumed(runner, tiny_robotcar, first_run, tmp_path):
+    import shutil
+
+    from stages.cli import app
+
+    shutil.copytree(first_run / "ckpt", tmp_path / "ckpt")
+    result = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt",
+                                            "--set", "loss.smoothness_weight=0.01"))
+    assert result.exit_code == 0 and "starting afresh" in result.output
+
+
+def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(tiny_robotcar, first_run, tmp_path):
+    """Kill the stage (SIGKILL) after its 2nd checkpoint, re-run it: final weights equal first_run's."""
+    args = [sys.executable, "-m", "stages", *_train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt")]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    ckpt = tmp_path / "ckpt" / "last.pt"
+    deadline = time.time() + 120
+    killed_at = None
+    while time.time() < deadline and proc.poll() is None:
+        if ckpt.is_file():
+            step = _state(ckpt)["step"]
+            if step >= 2:
+                proc.send_signal(signal.SIGKILL)
+                killed_at = step
+                break
+        time.sleep(0.05)
+    proc.wait(30)
+    assert killed_at is not None, "the run ended before it could be killed"
+    assert not (tmp_path / "out" / "model.pt").exists()
+    done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "resuming from" in done.stdout + done.stderr
+    resumed, reference = _state(tmp_path / "out" / "model.pt"), _state(first_run / "out" / "model.pt")
+    assert _same_weights(resumed["depth"], reference["depth"])
+
+
+def test_torchrun_two_cpu_processes_train_and_write_one_checkpoint(tiny_robotcar, tmp_path):
+    args = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2", "-m", "stages",
+            *_train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt", "--set",
+                         "train.profiles.tiny.epochs=1")]
+    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
+    done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    state = _state(tmp_path / "ckpt" / "last.pt")
+    assert state["step"] == 3 and sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["last.pt"]
+    assert _state(tmp_path / "out" / "model.pt")["steps"] == 3
+
+
+def test_train_errors_are_one_line(runner, tiny_robotcar, tmp_path):
+    from stages.cli import app
+
+    bad = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "o", tmp_path / "c", "--set", "train.profile=nope"))
+    assert bad.exit_code == 1 and "unknown profile 'nope'" in bad.output
+    big = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "o", tmp_path / "c", "--set",
+                                         "train.profiles.tiny.steps_per_epoch=null", "--set",
+                                         "train.profiles.tiny.batch_size=64"))
+    assert big.exit_code == 1 and "no full batch" in big.output
+
+
+def test_params_file_parses_with_every_profile():
+    p = load_params(PARAMS)
+    for name in p.train.profiles:
+        assert p.train.selected(name).size_of("robotcar")
