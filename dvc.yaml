@@ -234,6 +234,61 @@ stages:
         - metrics/train/${item}.json:
             cache: false
 
+  evaluate:
+    foreach: [robotcar, nuscenes]
+    do:
+      desc: Depth metrics of the trained ${item} model on the test frames (paper Tables 1-2) + flat / mean-depth baselines.
+      cmd: python -m stages evaluate --dataset ${item} --frames data/interim/${item} --model models/promptmono/${item}/model.pt --metrics metrics/${item}.json --report reports/${item}.md --qualitative reports/${item}_qualitative.png --bins-csv reports/${item}_abs_rel_by_distance.csv --per-image reports/${item}_per_image.csv
+      deps:
+        - models/promptmono/${item}/model.pt
+        - data/interim/${item}/frames.parquet
+        - data/interim/${item}/images
+        - data/interim/${item}/gt
+        - pipeline/evaluation
+        - pipeline/models/resnet.py
+        - pipeline/models/encoder.py
+        - pipeline/models/depth_decoder.py
+        - pipeline/models/gcpa.py
+        - pipeline/models/promptir.py
+        - pipeline/models/depth_net.py
+        - pipeline/models/checkpoint.py
+        - pipeline/geometry/warp.py
+        - pipeline/train/state.py
+        - pipeline/data/manifest.py
+        - pipeline/data/robotcar/groundtruth.py
+        - pipeline/data/nuscenes/groundtruth.py
+        - pipeline/utils/atomic.py
+        - pipeline/config/loader.py
+        - pipeline/config/model.py
+        - pipeline/config/evaluation.py
+        - stages/evaluate.py
+      params:
+        - eval.protocols.${item}
+        - eval.caps_m.${item}
+        - eval.scaling
+        - eval.batch_size
+        - eval.bins_m
+        - eval.qualitative_per_condition
+        - eval.mean_depth_baseline
+      outs:
+        - reports/${item}.md:
+            cache: false
+        - reports/${item}_per_image.csv:
+            cache: false
+      metrics:
+        - metrics/${item}.json:
+            cache: false
+      plots:
+        - reports/${item}_abs_rel_by_distance.csv:
+            cache: false
+            x: bin_centre
+            y: abs_rel
+            template: scatter
+            x_label: GT depth bin centre (m)
+            y_label: abs_rel
+        - reports/${item}_qualitative.png:
+            cache: false
+
 plots:
   - data/raw/synthetic/preview.png
   - models/cyclegan/robotcar-night/dvclive/plots/images

@@ -174,7 +174,8 @@ pose:
   source: learned                     # learned (paper: Monodepth2 pose net) | gt (dataset VO/INS/ego poses)
   encoder_layers: 18
   pretrained: null
-  output_scale: 0.01                  # Monodepth2
+  output_scale: 0.01                  # Monodepth2 (rotation; translation too unless translation_scale is set)
+  translation_scale: null             # null = output_scale; ~1 suits metric (velocity-supervised) translation
   identity_init: true                 # last pose conv x1e-3: the untrained net predicts ~no motion
 
 loss:
@@ -237,3 +238,19 @@ train:
       checkpoint_every: 20
       log_every: 5
       preview_every: 30
+
+eval:
+  # Depth evaluation on the extracted test frames (paper Tables 1-2; pipeline/evaluation/protocols.py
+  # documents each protocol and its source). Metrics: metrics/<dataset>.json as night.60m.abs_rel etc.
+  protocols:                          # dataset -> order of masking / median scaling / clamping / capping
+    robotcar: robotcar_adds           # ADDS: ratio over all GT > 0, clamp [1e-3, 80], then gt <= cap (Table 1 M rows)
+                                      # robotcar_rnw: RNW/STEPS (cap before scaling; needs setting Mstar; Table 1 M* rows)
+    nuscenes: nuscenes_md4all         # md4all: 0.1 < gt < cap, clamp [0.1, cap] (Table 2)
+  caps_m:                             # "Max depth" columns (whole metres: they name the metrics, 40m / 60m / 80m)
+    robotcar: [40, 60]
+    nuscenes: [80]
+  scaling: median                     # median: per-image median ratio | none: metric models (velocity / GT poses)
+  batch_size: 8                       # images per forward pass (results do not depend on it)
+  bins_m: [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 65, 70, 75, 80]   # abs_rel-by-distance bin edges
+  qualitative_per_condition: 2        # input | prediction | GT rows per condition in the figure
+  mean_depth_baseline: true           # also score the leave-one-out per-pixel mean GT depth (and always flat)

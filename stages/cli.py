@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from stages import extract, gan_train, gan_translate, pairs, show, summary, synth, train
+from stages import evaluate, extract, gan_train, gan_translate, pairs, show, summary, synth, train
 
 app = typer.Typer(
     name="promptmono",
@@ -28,3 +28,4 @@ app.add_typer(gan, name="gan")
 app.command("pairs")(pairs.pairs)
 app.command("summary")(summary.summary)
 app.command("train")(train.train)
+app.command("evaluate")(evaluate.evaluate)

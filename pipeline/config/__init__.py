@@ -8,6 +8,7 @@ One module per params section (``synth.py``, ``extract.py``, ...), so a DVC stag
 schema of its own section only. This package imports nothing else of ours.
 """
 
+from pipeline.config.evaluation import EvalConfig
 from pipeline.config.extract import CropSetting, ExtractConfig, NuScenesExtractConfig, RobotCarExtractConfig
 from pipeline.config.loader import ConfigError, apply_override, build, load_params, to_dict
 from pipeline.config.loss import LossConfig
@@ -32,6 +33,7 @@ from pipeline.config.translation import (
 )
 
 __all__ = [
+    "EvalConfig",
     "AugmentConfig",
     "LossConfig",
     "ModelConfig",

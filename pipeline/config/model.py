@@ -61,6 +61,8 @@ class PoseConfig:
     encoder_layers: Literal[18, 50] = 18
     pretrained: Optional[str] = None  # torchvision ImageNet file; conv1 is repeated over the 2 frames and halved
     output_scale: float = 0.01  # Monodepth2's 0.01 on the pose decoder output
+    translation_scale: Optional[float] = None  # null: output_scale; metric scale (~1) lets velocity supervision
+    # reach per-frame motions of ~1 m in few steps (with 0.01 the last conv must output ~100)
     identity_init: bool = True  # last pose conv scaled by IDENTITY_INIT_SCALE: ~no motion before training
 
     def __post_init__(self) -> None:

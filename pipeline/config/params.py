@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from pipeline.config.evaluation import EvalConfig
 from pipeline.config.extract import ExtractConfig
 from pipeline.config.loss import LossConfig
 from pipeline.config.model import ModelConfig, PoseConfig
@@ -25,3 +26,4 @@ class Params:
     pose: PoseConfig = field(default_factory=PoseConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)

@@ -35,9 +35,11 @@ IDENTITY_INIT_SCALE = 1e-3
 class PoseDecoder(nn.Module):
     """Last encoder feature -> (axisangle (B, 3), translation (B, 3)); convs ``net.0..3`` with bias."""
 
-    def __init__(self, num_ch_enc: Sequence[int], output_scale: float, identity_init: bool) -> None:
+    def __init__(self, num_ch_enc: Sequence[int], output_scale: float, identity_init: bool,
+                 translation_scale: float | None = None) -> None:
         super().__init__()
-        self.output_scale = output_scale
+        self.output_scale = output_scale  # rotation (and translation unless translation_scale is given)
+        self.translation_scale = output_scale if translation_scale is None else translation_scale
         self.net = nn.ModuleList(
             [
                 nn.Conv2d(num_ch_enc[-1], POSE_HIDDEN, 1),  # squeeze
@@ -56,9 +58,9 @@ class PoseDecoder(nn.Module):
         x = features[-1]
         for conv in self.net[:-1]:
             x = self.relu(conv(x))
-        x = self.net[-1](x).mean(dim=(2, 3)) * self.output_scale
+        x = self.net[-1](x).mean(dim=(2, 3))
         x = x.view(-1, FRAMES_PREDICTED, 1, POSE_DOF)[:, 0, 0]
-        return x[:, :ROTATION_DOF], x[:, ROTATION_DOF:]
+        return x[:, :ROTATION_DOF] * self.output_scale, x[:, ROTATION_DOF:] * self.translation_scale
 
 
 class PoseNet(nn.Module):
@@ -67,7 +69,7 @@ class PoseNet(nn.Module):
     def __init__(self, cfg: PoseConfig) -> None:
         super().__init__()
         self.encoder = ResnetEncoder(cfg.encoder_layers, num_input_images=FRAMES_IN, pretrained=cfg.pretrained)
-        self.decoder = PoseDecoder(self.encoder.num_ch_enc, cfg.output_scale, cfg.identity_init)
+        self.decoder = PoseDecoder(self.encoder.num_ch_enc, cfg.output_scale, cfg.identity_init, cfg.translation_scale)
 
     def forward(self, frame_a: torch.Tensor, frame_b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.decoder(self.encoder(torch.cat([frame_a, frame_b], dim=1)))

@@ -1,0 +1,309 @@
+"""Scoring a depth model (or precomputed predictions) on the extracted test frames, plus two baselines.
+
+:func:`run_evaluation` loads the model, predicts each test frame batch by batch and hands the predictions to
+:func:`evaluate_predictions`, which also takes precomputed depth (e.g. the GT itself as an oracle).
+
+Result layout (:class:`EvaluationResult`): ``metrics[condition][f"{int(cap)}m"][metric]`` = the mean over
+the images of that condition with at least one valid pixel at that cap (the published convention:
+mean of per-image values), and ``metrics[condition]["counts"]`` = frames, test targets without GT, and per
+cap the images and pixels scored and the median-ratio statistics. Condition keys: ``pipeline.evaluation.
+testset.CONDITION_KEYS`` (RobotCar ``day`` / ``night``, nuScenes ``day-clear`` / ``night`` / ``day-rain``).
+
+Baselines (same layout, always median-scaled: they have no scale of their own):
+
+- ``flat``: a constant depth map; after the ratio it predicts each image's median GT depth everywhere.
+- ``mean_depth``: per pixel, the mean GT depth of the OTHER test images of the same condition
+  (leave-one-out). Our extraction has no GT for training frames on the real datasets (only test GT is
+  built or released), so this is a leave-one-out dataset prior, not a training-set prior. Pixels where no
+  other image has GT fall back to a flat value (the pooled mean GT depth of the others).
+
+Also: abs_rel per GT-distance bin (``eval.bins_m``) at the largest cap, pixel-pooled within a bin; one row
+per (image, cap) for the model; and a few (input, prediction, GT) samples per condition, evenly spaced
+over the condition's frames, for the qualitative figure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Iterator, Optional
+
+import numpy as np
+import torch
+
+from pipeline.config.evaluation import EvalConfig
+from pipeline.evaluation.inference import (
+    load_depth_model,
+    load_image,
+    predict_disparity,
+    read_rgb,
+    resolve_device,
+    to_gt_resolution,
+)
+from pipeline.evaluation.metrics import (
+    METRIC_NAMES,
+    Selection,
+    binned_abs_rel_sums,
+    mean_metrics,
+    ratio_summary,
+    scored,
+)
+from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
+from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
+
+BASELINES = ("flat", "mean_depth")
+#: depth of the flat baseline before median scaling (any positive constant gives the same metrics)
+FLAT_DEPTH_M = 1.0
+#: baselines carry no scale of their own
+BASELINE_SCALING = "median"
+#: relative aspect-ratio change between test image and network input worth a note in the report
+ASPECT_TOLERANCE = 1e-3
+
+
+def cap_key(cap: float) -> str:
+    """Metrics key of a cap: 60.0 -> ``"60m"``."""
+    return f"{int(cap)}m"
+
+
+@dataclass(frozen=True)
+class QualitativeSample:
+    frame_id: str
+    condition: str
+    image: np.ndarray  # uint8 (H, W, 3) extracted input image
+    pred: np.ndarray  # predicted depth at GT resolution, times the ratio of the largest cap
+    gt: np.ndarray  # GT depth at evaluation resolution (0 = none)
+
+
+@dataclass
+class EvaluationResult:
+    dataset: str
+    protocol: str
+    scaling: str
+    caps: tuple[float, ...]
+    conditions: tuple[str, ...]
+    metrics: dict  # {condition: {"40m": {metric: value}, ..., "counts": {...}}}
+    baselines: dict  # {"flat": <same layout>, "mean_depth": <same layout>} (mean_depth only when enabled)
+    bins: list[dict]  # condition, bin_low, bin_high, abs_rel, pixels (largest cap, model)
+    per_image: list[dict]  # frame_id, condition, cap_m, metrics, ratio, valid_pixels (model)
+    samples: list[QualitativeSample]
+    model: dict = field(default_factory=dict)  # model meta (pipeline.evaluation.inference.load_depth_model)
+    notes: list[str] = field(default_factory=list)
+
+
+class MeanDepthPrior:
+    """Per-condition per-pixel sums and counts of GT depth, for the leave-one-out mean-depth baseline."""
+
+    def __init__(self, shape: tuple[int, int], conditions: Iterable[str]) -> None:
+        self.sums = {c: np.zeros(shape, dtype=np.float64) for c in conditions}
+        self.counts = {c: np.zeros(shape, dtype=np.int64) for c in conditions}
+
+    def add(self, condition: str, gt: np.ndarray) -> None:
+        valid = gt > 0
+        self.sums[condition][valid] += gt[valid]
+        self.counts[condition] += valid
+
+    @classmethod
+    def from_test_set(cls, test_set: TestSet) -> "MeanDepthPrior":
+        """One pass over the GT of every test frame."""
+        w, h = test_set.gt_size
+        prior = cls((h, w), test_set.conditions)
+        for frame in test_set.frames:
+            prior.add(frame.condition, load_gt(frame, test_set))
+        return prior
+
+    def leave_one_out(self, condition: str, gt: np.ndarray) -> np.ndarray:
+        """Mean GT depth of the other images of ``condition`` per pixel (flat pooled mean where none has GT)."""
+        valid = gt > 0
+        sums = self.sums[condition] - np.where(valid, gt, 0.0)
+        counts = self.counts[condition] - valid
+        total = counts.sum()
+        flat = sums.sum() / total if total > 0 else FLAT_DEPTH_M
+        out = np.full(gt.shape, flat, dtype=np.float64)
+        has = counts > 0
+        out[has] = sums[has] / counts[has]
+        return out
+
+
+def sample_indices(count: int, per_condition: int) -> list[int]:
+    """``per_condition`` indices evenly spaced over ``count`` frames (first and last included), unique."""
+    if count == 0 or per_condition == 0:
+        return []
+    return sorted({int(round(i)) for i in np.linspace(0, count - 1, min(per_condition, count))})
+
+
+def _sample_ids(test_set: TestSet, per_condition: int) -> set[str]:
+    ids = set()
+    for condition in test_set.conditions:
+        frames = test_set.of(condition)
+        ids.update(frames[i].frame_id for i in sample_indices(len(frames), per_condition))
+    return ids
+
+
+class _Accumulator:
+    """Per-image results of one method, grouped by condition and cap."""
+
+    def __init__(self, conditions: Iterable[str], caps: tuple[float, ...]) -> None:
+        self.rows = {c: {cap_key(cap): [] for cap in caps} for c in conditions}
+
+    def add(self, condition: str, cap: float, selection: Optional[Selection]) -> Optional[dict]:
+        row = None if selection is None else scored(selection)
+        self.rows[condition][cap_key(cap)].append(row)
+        return row
+
+    def summary(self, test_set: TestSet) -> dict:
+        out = {}
+        for condition, by_cap in self.rows.items():
+            counts: dict = {"frames": len(test_set.of(condition)), "no_gt": test_set.no_gt.get(condition, 0)}
+            block: dict = {}
+            for key, rows in by_cap.items():
+                valid = [r for r in rows if r is not None]
+                block[key] = mean_metrics(valid)
+                counts[key] = {"images": len(valid), "pixels": int(sum(r["valid_pixels"] for r in valid)),
+                               **ratio_summary([r["ratio"] for r in valid])}
+            block["counts"] = counts
+            out[condition] = block
+        return out
+
+
+def evaluate_predictions(
+    test_set: TestSet,
+    predictions: Iterable[tuple[str, np.ndarray]],
+    cfg: EvalConfig,
+    protocol: Protocol | str,
+    progress: bool = False,
+) -> EvaluationResult:
+    """Score ``(frame_id, depth at GT resolution)`` pairs (any order, each test frame exactly once)."""
+    if isinstance(protocol, str):
+        protocol = get_protocol(protocol, test_set.dataset)
+    protocol.check_crop(test_set.crop)
+    caps = cfg.caps_of(test_set.dataset)
+    largest = caps[-1]
+    by_id = {f.frame_id: f for f in test_set.frames}
+    model = _Accumulator(test_set.conditions, caps)
+    baselines = {name: _Accumulator(test_set.conditions, caps) for name in BASELINES
+                 if name != "mean_depth" or cfg.mean_depth_baseline}
+    prior = MeanDepthPrior.from_test_set(test_set) if "mean_depth" in baselines else None
+    n_bins = len(cfg.bins_m) - 1
+    bin_sums = {c: np.zeros(n_bins) for c in test_set.conditions}
+    bin_counts = {c: np.zeros(n_bins, dtype=np.int64) for c in test_set.conditions}
+    wanted = _sample_ids(test_set, cfg.qualitative_per_condition)
+    samples: dict[str, QualitativeSample] = {}
+    per_image: list[dict] = []
+    seen: set[str] = set()
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(by_id), desc=f"evaluate {test_set.dataset}", unit="img", disable=not progress,
+               dynamic_ncols=True)
+    try:
+        for frame_id, pred in predictions:
+            if frame_id not in by_id:
+                raise ValueError(f"prediction for frame {frame_id!r}, which is not a test frame with GT")
+            if frame_id in seen:
+                raise ValueError(f"two predictions for frame {frame_id!r}")
+            seen.add(frame_id)
+            frame = by_id[frame_id]
+            gt = load_gt(frame, test_set)
+            pred = np.asarray(pred)
+            if pred.shape != gt.shape:
+                raise ValueError(f"frame {frame_id}: prediction {pred.shape} is not at the GT resolution {gt.shape}")
+            ratio_largest = 1.0
+            for cap in caps:
+                selection = select_pixels(gt, pred, protocol, cap, cfg.scaling)
+                row = model.add(frame.condition, cap, selection)
+                if row is not None:
+                    per_image.append({"frame_id": frame_id, "condition": frame.condition, "cap_m": cap,
+                                      **{k: row[k] for k in (*METRIC_NAMES, "ratio", "valid_pixels")}})
+                if cap == largest and selection is not None:
+                    ratio_largest = selection.ratio
+                    sums, counts = binned_abs_rel_sums(selection.gt, selection.pred, cfg.bins_m)
+                    bin_sums[frame.condition] += sums
+                    bin_counts[frame.condition] += counts
+            _score_baselines(baselines, prior, frame, gt, protocol, caps)
+            if frame_id in wanted:
+                samples[frame_id] = QualitativeSample(frame_id, frame.condition, read_rgb(frame.image),
+                                                      (pred * ratio_largest).astype(np.float32), gt)
+            bar.update(1)
+    finally:
+        bar.close()
+    missing = [f for f in by_id if f not in seen]
+    if missing:
+        raise ValueError(f"no prediction for {len(missing)} test frame(s), e.g. {missing[:3]}")
+    bins = [
+        {"condition": c, "bin_low": float(lo), "bin_high": float(hi),
+         "abs_rel": float(bin_sums[c][i] / bin_counts[c][i]) if bin_counts[c][i] else None,
+         "pixels": int(bin_counts[c][i])}
+        for c in test_set.conditions
+        for i, (lo, hi) in enumerate(zip(cfg.bins_m[:-1], cfg.bins_m[1:]))
+    ]
+    order = {f.frame_id: i for i, f in enumerate(test_set.frames)}
+    return EvaluationResult(
+        dataset=test_set.dataset, protocol=protocol.name, scaling=cfg.scaling, caps=caps,
+        conditions=test_set.conditions, metrics=model.summary(test_set),
+        baselines={name: acc.summary(test_set) for name, acc in baselines.items()}, bins=bins,
+        per_image=sorted(per_image, key=lambda r: (order[r["frame_id"]], r["cap_m"])),
+        samples=[samples[f.frame_id] for f in test_set.frames if f.frame_id in samples],
+        notes=[] if protocol.crop_matches(test_set.crop) else [
+            f"frames use the crop {list(test_set.crop)}, not {protocol.name}'s {list(protocol.crop)}: the order "
+            "of operations is the protocol's, the field of view is not"],
+    )
+
+
+def _score_baselines(baselines: dict, prior: Optional[MeanDepthPrior], frame: EvalFrame, gt: np.ndarray,
+                     protocol: Protocol, caps: tuple[float, ...]) -> None:
+    maps = {"flat": np.full(gt.shape, FLAT_DEPTH_M)}
+    if prior is not None:
+        maps["mean_depth"] = prior.leave_one_out(frame.condition, gt)
+    for name, depth in maps.items():
+        for cap in caps:
+            baselines[name].add(frame.condition, cap, select_pixels(gt, depth, protocol, cap, BASELINE_SCALING))
+
+
+def predict_test_set(net: torch.nn.Module, meta: dict, test_set: TestSet, resize: str,
+                     batch_size: int) -> Iterator[tuple[str, np.ndarray]]:
+    """``(frame_id, depth at GT resolution)`` for every test frame, ``batch_size`` images per forward pass."""
+    frames = test_set.frames
+    size = tuple(meta["size"])
+    for start in range(0, len(frames), batch_size):
+        batch = frames[start:start + batch_size]
+        images = torch.from_numpy(np.stack([load_image(f.image, size) for f in batch]))
+        disparity = predict_disparity(net, images, meta["min_depth"], meta["max_depth"])
+        for frame, disp in zip(batch, disparity):
+            yield frame.frame_id, to_gt_resolution(disp, test_set.gt_size, resize)
+
+
+def _model_notes(meta: dict, test_set: TestSet) -> list[str]:
+    notes = []
+    w, h = meta["size"]
+    iw, ih = test_set.image_size
+    if (w, h) != (iw, ih):
+        notes.append(f"test images ({iw}x{ih}) resized to the network input {w}x{h} (INTER_AREA)")
+        if abs((w / h) / (iw / ih) - 1.0) > ASPECT_TOLERANCE:
+            notes.append(f"aspect ratio changes from {iw / ih:.3f} to {w / h:.3f}: the model sees stretched images")
+    if meta.get("dataset") not in (None, test_set.dataset):
+        notes.append(f"the model was trained on {meta['dataset']}, evaluated on {test_set.dataset}")
+    return notes
+
+
+def run_evaluation(
+    model_path: str | Path,
+    frames_dir: str | Path,
+    dataset: str,
+    cfg: EvalConfig,
+    device: Optional[str] = "cpu",
+    progress: bool = True,
+    log: Callable[[str], None] = lambda _: None,
+) -> EvaluationResult:
+    """Evaluate the model at ``model_path`` (``model.pt`` or a Monodepth2 folder) on ``frames_dir``'s test frames."""
+    protocol = get_protocol(cfg.protocol_of(dataset), dataset)
+    test_set = read_test_set(frames_dir, dataset)
+    protocol.check_crop(test_set.crop)
+    net, meta = load_depth_model(model_path)
+    net = net.to(resolve_device(device))
+    log(f"{len(test_set.frames)} test frames ({', '.join(f'{c}: {len(test_set.of(c))}' for c in test_set.conditions)})"
+        f", protocol {protocol.name}, scaling {cfg.scaling}, model {meta['kind']} {meta['size'][0]}x{meta['size'][1]}")
+    predictions = predict_test_set(net, meta, test_set, protocol.resize, cfg.batch_size)
+    result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress)
+    result.model = meta
+    result.notes = _model_notes(meta, test_set) + result.notes
+    return result

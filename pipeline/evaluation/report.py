@@ -1,0 +1,293 @@
+"""Human-readable outputs of an evaluation: the markdown tables, the qualitative figure and the CSVs.
+
+The markdown mirrors paper Table 1 (RobotCar: Day / Night blocks, one group of rows per cap) or Table 2
+(nuScenes: abs_rel / RMSE / delta<1.25 per condition), with the paper's published rows
+(:mod:`pipeline.evaluation.paper`, labelled "paper (real ...)") next to this run's rows (labelled
+"ours (this run, <data>)") so synthetic-world numbers are never mistaken for real ones. Every file is
+written atomically (``pipeline.utils.atomic``).
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Optional, Sequence
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from pipeline.evaluation.evaluate import EvaluationResult, QualitativeSample, cap_key
+from pipeline.evaluation.metrics import METRIC_NAMES
+from pipeline.evaluation.paper import (
+    ABLATION_METRICS,
+    TABLE1,
+    TABLE2,
+    TABLE2_CONDITIONS,
+    TABLE2_METRICS,
+    TABLE3,
+    TABLE4,
+)
+from pipeline.evaluation.protocols import get_protocol
+from pipeline.utils.atomic import atomic_write_bytes, atomic_write_text
+
+PAPER_LABEL = {"robotcar": "paper (real RobotCar)", "nuscenes": "paper (real nuScenes)"}
+DATASET_TITLE = {"robotcar": "Oxford RobotCar", "nuscenes": "nuScenes"}
+#: Table 1 block titles of our condition keys
+BLOCK_TITLE = {"day": "Day", "night": "Night", "day-clear": "Day-clear", "day-rain": "Day-rain"}
+BASELINE_TITLE = {"flat": "flat depth (median-scaled)", "mean_depth": "mean GT depth, leave-one-out (median-scaled)"}
+COLUMN_TITLE = {"abs_rel": "abs_rel ↓", "sq_rel": "sq_rel ↓", "rmse": "rmse ↓", "rmse_log": "rmse_log ↓",
+                "a1": "δ<1.25 ↑", "a2": "δ<1.25² ↑", "a3": "δ<1.25³ ↑"}
+#: the paper's frame notation of a network input size (Table 1 caption)
+FRAMES_NOTATION = {(512, 256): "M", (576, 320): "M*"}
+#: train.data -> the paper's train-data notation (T(.) = translated)
+DATA_NOTATION = {"robotcar": {"translated": "dT(n)", "day": "d", "night": "n"},
+                 "nuscenes": {"translated": "dT(nr)", "day": "d", "night": "n"}}
+DECIMALS = 3
+BINS_COLUMNS = ("condition", "bin_low", "bin_high", "bin_centre", "abs_rel", "pixels")
+
+# qualitative figure
+COLOUR_MAP = "magma"  # near = bright, as Monodepth2's disparity figures
+DISPARITY_PERCENTILE = 95  # colour scale top: this percentile of the GT disparity (Monodepth2 style)
+GT_DILATE_FRACTION = 0.006  # GT points are dilated to this fraction of the image width (odd kernel)
+NO_GT_GREY = 0.5  # pixels without GT (distinct from every magma colour)
+FIGURE_WIDTH_IN = 15.0
+FIGURE_DPI = 100
+TITLE_HEIGHT_IN = 0.3
+
+
+# --------------------------------------------------------------------------------------------------
+# Labels
+# --------------------------------------------------------------------------------------------------
+
+
+def train_data_label(meta: dict, dataset: str) -> tuple[str, str]:
+    """``(frames, data)`` in the paper's notation (e.g. ``("M", "dT(n)")``) of a model's meta."""
+    size = tuple(meta.get("size") or ())
+    frames = FRAMES_NOTATION.get(size, "x".join(str(v) for v in size) or "?")
+    if (meta.get("velocity_weight") or 0) > 0:
+        frames += "v"
+    data = DATA_NOTATION.get(dataset, {}).get(meta.get("train_data"), meta.get("train_data") or "–")
+    return frames, data
+
+
+def method_label(meta: dict) -> str:
+    if meta.get("kind") == "monodepth2":
+        return "Monodepth2 weights"
+    prompt = meta.get("prompt_module")
+    return {"gcpa": "PromptMono (GCPA)", "pgm_pim": "PromptMono (PGM+PIM)"}.get(prompt, "PromptMono baseline")
+
+
+def _fmt(value: Optional[float]) -> str:
+    return "–" if value is None else f"{value:.{DECIMALS}f}"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return lines + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+# --------------------------------------------------------------------------------------------------
+# Markdown
+# --------------------------------------------------------------------------------------------------
+
+
+def _ours_rows(result: EvaluationResult, condition: str, cap: float, meta: dict, dataset: str,
+               ours_label: str, metrics: Sequence[str]) -> list[list[str]]:
+    frames, data = train_data_label(meta, dataset)
+    key = cap_key(cap)
+    rows = [[f"**{method_label(meta)}**", f"{frames} {data}", meta.get("backbone", "?"), key,
+             *(_fmt(result.metrics[condition][key][m]) for m in metrics), ours_label]]
+    for name, block in result.baselines.items():
+        rows.append([BASELINE_TITLE[name], "–", "–", key, *(_fmt(block[condition][key][m]) for m in metrics),
+                     ours_label])
+    return rows
+
+
+def _robotcar_tables(result: EvaluationResult, meta: dict, ours_label: str) -> list[str]:
+    header = ["Method", "Train data", "Backbone", "Max depth", *(COLUMN_TITLE[m] for m in METRIC_NAMES), "Source"]
+    lines: list[str] = []
+    for condition in result.conditions:
+        rows = []
+        caps = sorted(set(result.caps) | {r.cap_m for r in TABLE1 if r.condition == condition})
+        for cap in caps:
+            rows += [[r.method, f"{r.frames} {r.data}", r.backbone, cap_key(cap),
+                      *(_fmt(r.values[m]) for m in METRIC_NAMES), PAPER_LABEL["robotcar"]]
+                     for r in TABLE1 if r.condition == condition and r.cap_m == cap]
+            if cap in result.caps:
+                rows += _ours_rows(result, condition, cap, meta, "robotcar", ours_label, METRIC_NAMES)
+        lines += [f"## {BLOCK_TITLE.get(condition, condition)}", "", *_table(header, rows), ""]
+    lines += _ablation_tables(result, meta, ours_label)
+    return lines
+
+
+def _ablation_tables(result: EvaluationResult, meta: dict, ours_label: str) -> list[str]:
+    cap = next((c for c in result.caps if c == TABLE3[0].cap_m), None)
+    header = ["Method", *(COLUMN_TITLE[m] for m in ABLATION_METRICS), "Source"]
+    lines = [f"## Paper ablations (Tables 3-4, {cap_key(TABLE3[0].cap_m)})", ""]
+    for condition in result.conditions:
+        rows = [[f"{title}: {r.method}", *(_fmt(r.values[m]) for m in ABLATION_METRICS), PAPER_LABEL["robotcar"]]
+                for title, table in (("Table 3", TABLE3), ("Table 4", TABLE4))
+                for r in table if r.condition == condition]
+        if cap is not None:
+            rows.append([f"**{method_label(meta)}**",
+                         *(_fmt(result.metrics[condition][cap_key(cap)][m]) for m in ABLATION_METRICS), ours_label])
+        lines += [f"### {BLOCK_TITLE.get(condition, condition)}", "", *_table(header, rows), ""]
+    return lines
+
+
+def _nuscenes_tables(result: EvaluationResult, meta: dict, ours_label: str) -> list[str]:
+    conditions = [c for c in TABLE2_CONDITIONS if c in result.conditions]
+    header = ["Method", "Train data", *(f"{BLOCK_TITLE[c]} {COLUMN_TITLE[m]}" for c in conditions
+                                        for m in TABLE2_METRICS), "Source"]
+    rows = [[r.method, f"{r.frames} {r.data}", *(_fmt(r.values[f"{c}/{m}"]) for c in conditions
+                                                for m in TABLE2_METRICS), PAPER_LABEL["nuscenes"]] for r in TABLE2]
+    frames, data = train_data_label(meta, "nuscenes")
+    lines: list[str] = []
+    for cap in result.caps:
+        key = cap_key(cap)
+        ours = [[f"**{method_label(meta)}** ({key})", f"{frames} {data}",
+                 *(_fmt(result.metrics[c][key][m]) for c in conditions for m in TABLE2_METRICS), ours_label]]
+        ours += [[f"{BASELINE_TITLE[n]} ({key})", "–", *(_fmt(b[c][key][m]) for c in conditions
+                                                         for m in TABLE2_METRICS), ours_label]
+                 for n, b in result.baselines.items()]
+        rows += ours
+    lines += [f"## Table 2 layout (paper rows at {cap_key(TABLE2[0].cap_m)})", "", *_table(header, rows), ""]
+    full_header = ["Condition", "Method", "Max depth", *(COLUMN_TITLE[m] for m in METRIC_NAMES)]
+    full = []
+    for c in result.conditions:
+        for cap in result.caps:
+            key = cap_key(cap)
+            full.append([BLOCK_TITLE.get(c, c), f"**{method_label(meta)}**", key,
+                         *(_fmt(result.metrics[c][key][m]) for m in METRIC_NAMES)])
+            full += [[BLOCK_TITLE.get(c, c), BASELINE_TITLE[n], key, *(_fmt(b[c][key][m]) for m in METRIC_NAMES)]
+                     for n, b in result.baselines.items()]
+    lines += ["## All seven metrics (this run)", "", *_table(full_header, full), ""]
+    return lines
+
+
+def _counts_table(result: EvaluationResult) -> list[str]:
+    header = ["Condition", "Frames with GT", "Targets without GT", "Max depth", "Images scored", "Pixels",
+              "Ratio median", "Ratio std (ratio / median)"]
+    rows = []
+    for c in result.conditions:
+        counts = result.metrics[c]["counts"]
+        for cap in result.caps:
+            k = counts[cap_key(cap)]
+            rows.append([BLOCK_TITLE.get(c, c), str(counts["frames"]), str(counts["no_gt"]), cap_key(cap),
+                         str(k["images"]), str(k["pixels"]), _fmt(k["ratio_median"]), _fmt(k["ratio_std"])])
+    return ["## Counts", "", *_table(header, rows), ""]
+
+
+def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, data_label: str) -> str:
+    protocol = get_protocol(result.protocol)
+    ours_label = f"ours (this run, {data_label})"
+    frames, data = train_data_label(model_meta, dataset)
+    lines = [
+        f"# Depth evaluation: {DATASET_TITLE.get(dataset, dataset)}", "",
+        f"- model: {method_label(model_meta)} ({model_meta.get('kind')}, {model_meta.get('path')}), "
+        f"{model_meta.get('backbone')}, input {'x'.join(map(str, model_meta.get('size', [])))}, "
+        f"train data {frames} {data}, steps {model_meta.get('steps')}, pose {model_meta.get('pose_source')}, "
+        f"profile {model_meta.get('profile')}",
+        f"- protocol: `{result.protocol}` ({protocol.source}); scaling: {result.scaling}; caps: "
+        f"{', '.join(cap_key(c) for c in result.caps)}",
+        f"- rows labelled **{PAPER_LABEL[dataset]}** are the published numbers of the PromptMono paper, measured "
+        f"on the real dataset; rows labelled **{ours_label}** are computed here. Numbers on the synthetic world "
+        "are NOT comparable to the paper's.",
+        "- baselines are always median-scaled (they carry no scale); the model uses the scaling above.", "",
+    ]
+    lines += [f"> note: {n}" for n in result.notes] + ([""] if result.notes else [])
+    lines += _robotcar_tables(result, model_meta, ours_label) if dataset == "robotcar" else \
+        _nuscenes_tables(result, model_meta, ours_label)
+    lines += _counts_table(result)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+# --------------------------------------------------------------------------------------------------
+# Figure
+# --------------------------------------------------------------------------------------------------
+
+
+def _colourise(disparity: np.ndarray, vmin: float, vmax: float, mask: Optional[np.ndarray] = None) -> np.ndarray:
+    from matplotlib import colormaps
+
+    span = max(vmax - vmin, np.finfo(np.float32).eps)
+    rgb = colormaps[COLOUR_MAP](np.clip((disparity - vmin) / span, 0.0, 1.0))[..., :3]
+    if mask is not None:
+        rgb[~mask] = NO_GT_GREY
+    return rgb
+
+
+def colour_range(disparity: np.ndarray) -> tuple[float, float]:
+    """Colour scale ``(vmin, vmax)`` of a row: the farthest disparity to its DISPARITY_PERCENTILE-th percentile
+    (of the GT, so prediction and GT share the reference's scale; Monodepth2 uses the 95th percentile)."""
+    return float(disparity.min()), float(np.percentile(disparity, DISPARITY_PERCENTILE))
+
+
+def _dilated_gt_disparity(gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Disparity of the sparse GT dilated for visibility (max filter: the nearest point wins) and its mask."""
+    disparity = np.where(gt > 0, 1.0 / np.maximum(gt, np.finfo(np.float32).tiny), 0.0).astype(np.float32)
+    k = max(1, int(GT_DILATE_FRACTION * gt.shape[1])) | 1
+    dilated = cv2.dilate(disparity, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    return dilated, dilated > 0
+
+
+def render_figure(samples: Sequence[QualitativeSample]) -> bytes:
+    """PNG bytes: one row per sample: input | predicted depth | GT (dilated), one colour scale per row."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    if not samples:
+        fig = Figure(figsize=(FIGURE_WIDTH_IN / 3, 1), dpi=FIGURE_DPI)
+        fig.text(0.5, 0.5, "no qualitative samples (eval.qualitative_per_condition = 0)", ha="center", va="center")
+    else:
+        aspect = samples[0].gt.shape[0] / samples[0].gt.shape[1]
+        row_h = FIGURE_WIDTH_IN / 3 * aspect + TITLE_HEIGHT_IN
+        fig = Figure(figsize=(FIGURE_WIDTH_IN, row_h * len(samples)), dpi=FIGURE_DPI)
+        axes = fig.subplots(len(samples), 3, squeeze=False)
+        for row, s in zip(axes, samples):
+            pred_disp = 1.0 / s.pred
+            gt_disp, gt_mask = _dilated_gt_disparity(s.gt)
+            vmin, vmax = colour_range(1.0 / s.gt[s.gt > 0] if (s.gt > 0).any() else pred_disp.ravel())
+            h, w = s.gt.shape
+            image = cv2.resize(s.image, (w, h), interpolation=cv2.INTER_LINEAR)
+            panels = (image, _colourise(pred_disp, vmin, vmax), _colourise(gt_disp, vmin, vmax, gt_mask))
+            titles = (f"{s.condition} {s.frame_id}: input", "prediction (magma on 1/depth: near = bright)",
+                      "GT (LiDAR points, dilated; same scale)")
+            for ax, panel, title in zip(row, panels, titles):
+                ax.imshow(panel)
+                ax.set_title(title, fontsize=9)
+                ax.axis("off")
+        fig.tight_layout()
+    buf = io.BytesIO()
+    FigureCanvasAgg(fig).print_png(buf)
+    return buf.getvalue()
+
+
+# --------------------------------------------------------------------------------------------------
+# CSV and files
+# --------------------------------------------------------------------------------------------------
+
+
+def bins_table(result: EvaluationResult) -> pd.DataFrame:
+    """Per-distance abs_rel of the model at the largest cap; bins without GT pixels are left out."""
+    rows = [{**r, "bin_centre": (r["bin_low"] + r["bin_high"]) / 2} for r in result.bins if r["pixels"] > 0]
+    return pd.DataFrame(rows, columns=list(BINS_COLUMNS))
+
+
+def per_image_table(result: EvaluationResult) -> pd.DataFrame:
+    columns = ["frame_id", "condition", "cap_m", *METRIC_NAMES, "ratio", "valid_pixels"]
+    return pd.DataFrame(result.per_image, columns=columns)
+
+
+def write_report(result: EvaluationResult, dataset: str, model_meta: dict, out_md: str | Path, out_png: str | Path,
+                 out_csv: str | Path, data_label: Optional[str] = None) -> None:
+    """Write the markdown report, the qualitative PNG and the per-distance CSV (each atomically)."""
+    label = data_label or f"{dataset} test frames"
+    atomic_write_text(out_md, render_markdown(result, dataset, model_meta, label))
+    atomic_write_bytes(out_png, render_figure(result.samples))
+    atomic_write_text(out_csv, bins_table(result).to_csv(index=False, float_format="%.6g"))
+
+
+def write_per_image(result: EvaluationResult, path: str | Path) -> None:
+    atomic_write_text(path, per_image_table(result).to_csv(index=False, float_format="%.6g"))

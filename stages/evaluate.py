@@ -1,0 +1,84 @@
+"""`promptmono evaluate`: depth metrics of a trained model on the extracted test frames (paper Tables 1-2)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from stages.common import ParamsOption, SetOption, fail, load, write_metrics
+
+
+def metrics_document(result) -> dict:
+    """The metrics JSON: the model's nested metrics (``night.60m.abs_rel``), the baselines and the model."""
+    meta = result.model
+    return {
+        **result.metrics,
+        "baselines": result.baselines,
+        "model": {k: meta.get(k) for k in ("kind", "steps", "prompt_module", "pose_source", "train_data", "profile",
+                                            "backbone", "size")},
+        "protocol": result.protocol,
+        "scaling": result.scaling,
+    }
+
+
+def evaluate(
+    dataset: Annotated[str, typer.Option(help="robotcar | nuscenes (selects eval.protocols / eval.caps_m).")],
+    frames: Annotated[Path, typer.Option(help="Frame folder of `promptmono extract` (frames.parquet, images/, gt/).")],
+    model: Annotated[
+        Path, typer.Option(help="model.pt of `promptmono train`, or a Monodepth2 folder (encoder.pth, depth.pth).")
+    ],
+    metrics_out: Annotated[
+        Path, typer.Option("--metrics", help="Metrics JSON to write (metrics/DATASET.json; DVC metrics).")
+    ],
+    report: Annotated[Path, typer.Option(help="Markdown report (reports/DATASET.md): paper-style tables.")],
+    qualitative: Annotated[
+        Path, typer.Option(help="Qualitative PNG: input | prediction | GT rows (reports/DATASET_qualitative.png).")
+    ],
+    bins_csv: Annotated[
+        Path, typer.Option(help="Per-distance abs_rel CSV for a DVC plot (reports/DATASET_abs_rel_by_distance.csv).")
+    ],
+    per_image: Annotated[Optional[Path], typer.Option(help="Also write per-image metrics here (CSV).")] = None,
+    data_label: Annotated[
+        Optional[str], typer.Option(help="What the frames are, for the report's 'ours (this run, ...)' rows.")
+    ] = None,
+    device: Annotated[
+        str, typer.Option(envvar="PROMPTMONO_DEVICE", help="auto (CUDA when available) | cpu | cuda | cuda:N.")
+    ] = "auto",
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """Evaluate a depth model on the test frames of one dataset under the protocol `eval.protocols.DATASET`
+    (robotcar_adds: ADDS order, median ratio over all GT then cap 40 / 60 m; robotcar_rnw: RNW/STEPS order,
+    needs Mstar frames; nuscenes_md4all: 0.1 < gt < 80 m). Per-image abs_rel, sq_rel, rmse, rmse_log and
+    delta < 1.25^k are averaged per condition (RobotCar day / night; nuScenes day-clear / night / day-rain)
+    and cap. `eval.scaling: none` scores metric depth (velocity-supervised models) without the median
+    ratio. Two baselines are scored alongside: a flat depth map and the leave-one-out mean GT depth.
+    Writes the metrics JSON (e.g. `night.60m.abs_rel`, `baselines.flat...`), a markdown report laid out
+    like the paper's tables with the published numbers beside ours, a qualitative figure and a
+    per-distance abs_rel CSV."""
+    from pipeline.config import ConfigError
+    from pipeline.data.errors import DataError
+    from pipeline.data.manifest import ManifestError
+    from pipeline.evaluation.evaluate import run_evaluation
+    from pipeline.evaluation.protocols import ProtocolError
+    from pipeline.evaluation.report import write_per_image, write_report
+    from pipeline.models.checkpoint import CheckpointError
+
+    cfg = load(params, set_).eval
+    try:
+        result = run_evaluation(model, frames, dataset, cfg, device=device, progress=True, log=typer.echo)
+    except (ConfigError, DataError, ManifestError, ProtocolError, CheckpointError) as e:
+        fail(str(e))
+    n_frames = sum(result.metrics[c]["counts"]["frames"] for c in result.conditions)
+    label = data_label or f"{frames}: {n_frames} test frames"
+    write_report(result, dataset, result.model, report, qualitative, bins_csv, data_label=label)
+    if per_image is not None:
+        write_per_image(result, per_image)
+    document = metrics_document(result)
+    write_metrics(metrics_out, document)
+    largest = f"{int(result.caps[-1])}m"
+    typer.echo(json.dumps({c: {k: document[c][largest][k] for k in ("abs_rel", "rmse", "a1")}
+                           for c in result.conditions}, sort_keys=True))

@@ -1,0 +1,179 @@
+"""Evaluation end to end on the tiny synthetic world: CLI outputs, an oracle, baselines, Monodepth2 folders."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import typer
+from typer.testing import CliRunner
+
+from pipeline.config import ModelConfig, RobotCarExtractConfig, to_dict
+from pipeline.config.evaluation import EvalConfig
+from pipeline.evaluation.evaluate import MeanDepthPrior, evaluate_predictions, run_evaluation, sample_indices
+from pipeline.evaluation.inference import load_depth_model, predict_depth
+from pipeline.evaluation.metrics import METRIC_NAMES
+from pipeline.evaluation.protocols import ProtocolError
+from pipeline.evaluation.testset import load_gt, read_test_set
+from pipeline.models.depth_net import DepthNet
+from stages.evaluate import evaluate
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = REPO / "params.yaml"
+SIZE = (128, 64)  # network input [W, H] (aspect 2 like the 512x256 frames; H = 32 leaves a 1-row deepest map)
+CONDITIONS = ("day", "night")
+CAPS = ("40m", "60m")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def frames(tiny_tree, tmp_path_factory) -> Path:
+    from pipeline.data.robotcar.extract import run_extract
+
+    out = tmp_path_factory.mktemp("eval") / "robotcar"
+    run_extract(RobotCarExtractConfig(), tiny_tree / "robotcar", "M", out, workers=1, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory) -> Path:
+    torch.manual_seed(0)
+    cfg = ModelConfig()
+    path = tmp_path_factory.mktemp("model") / "model.pt"
+    torch.save({"format": "promptmono-depth/1", "dataset": "robotcar", "size": list(SIZE),
+                "depth": DepthNet(cfg).state_dict(), "pose": None,
+                "params": {"model": to_dict(cfg), "train": {"data": "translated", "profile": "tiny"},
+                           "pose": {"source": "gt"}},
+                "steps": 0}, path)
+    return path
+
+
+def _app() -> typer.Typer:
+    app = typer.Typer()
+    app.command("evaluate")(evaluate)
+    app.command("noop")(lambda: None)  # a second command keeps `evaluate` a named subcommand
+    return app
+
+
+def test_cli_writes_nested_metrics_report_figure_and_csvs(frames, model_file, tmp_path):
+    out = {"metrics": tmp_path / "metrics" / "robotcar.json", "report": tmp_path / "reports" / "robotcar.md",
+           "qualitative": tmp_path / "reports" / "q.png", "bins-csv": tmp_path / "reports" / "bins.csv",
+           "per-image": tmp_path / "reports" / "per_image.csv"}
+    args = ["evaluate", "--dataset", "robotcar", "--frames", str(frames), "--model", str(model_file),
+            "--device", "cpu", "--params", str(PARAMS), "--set", "eval.batch_size=4"]
+    for flag, path in out.items():
+        args += [f"--{flag}", str(path)]
+    result = CliRunner().invoke(_app(), args)
+    assert result.exit_code == 0, result.output
+    doc = json.loads(out["metrics"].read_text())
+    for block in (doc, doc["baselines"]["flat"], doc["baselines"]["mean_depth"]):
+        for condition in CONDITIONS:
+            for cap in CAPS:
+                assert set(block[condition][cap]) == set(METRIC_NAMES)
+                assert all(isinstance(v, float) for v in block[condition][cap].values())
+                assert block[condition]["counts"][cap]["images"] == 3
+            assert block[condition]["counts"]["frames"] == 3
+    assert doc["model"]["kind"] == "promptmono" and doc["model"]["prompt_module"] == "gcpa"
+    assert doc["model"]["steps"] == 0 and doc["model"]["size"] == list(SIZE)
+    assert doc["protocol"] == "robotcar_adds" and doc["scaling"] == "median"
+    report = out["report"].read_text()
+    assert "paper (real RobotCar)" in report and "ours (this run," in report and "## Night" in report
+    assert out["qualitative"].read_bytes().startswith(PNG_SIGNATURE)
+    bins = pd.read_csv(out["bins-csv"])
+    assert list(bins.columns) == ["condition", "bin_low", "bin_high", "bin_centre", "abs_rel", "pixels"]
+    assert set(bins["condition"]) == set(CONDITIONS) and (bins["pixels"] > 0).all()
+    per_image = pd.read_csv(out["per-image"], dtype={"frame_id": str})
+    assert len(per_image) == 6 * len(CAPS) and set(per_image["cap_m"]) == {40.0, 60.0}
+
+
+def test_cli_reports_a_bad_model_in_one_line(frames, tmp_path):
+    bad = tmp_path / "model.pt"
+    bad.write_bytes(b"not a checkpoint")
+    args = ["evaluate", "--dataset", "robotcar", "--frames", str(frames), "--model", str(bad),
+            "--metrics", str(tmp_path / "m.json"), "--report", str(tmp_path / "r.md"), "--qualitative",
+            str(tmp_path / "q.png"), "--bins-csv", str(tmp_path / "b.csv"), "--params", str(PARAMS)]
+    result = CliRunner().invoke(_app(), args)
+    assert result.exit_code == 1
+    assert "error:" in result.output and "model.pt" in result.output
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_the_gt_as_prediction_is_perfect(frames):
+    test_set = read_test_set(frames, "robotcar")
+    oracle = {f.frame_id: load_gt(f, test_set) for f in test_set.frames}
+    for scaling in ("median", "none"):
+        result = evaluate_predictions(test_set, oracle.items(), EvalConfig(scaling=scaling), "robotcar_adds")
+        for condition in CONDITIONS:
+            for cap in CAPS:
+                assert result.metrics[condition][cap]["abs_rel"] == 0.0
+                assert result.metrics[condition][cap]["a1"] == 1.0
+                assert result.metrics[condition]["counts"][cap]["ratio_median"] == 1.0
+        assert all(r["abs_rel"] == 0.0 for r in result.bins if r["pixels"])
+        assert len(result.samples) == 2 * EvalConfig().qualitative_per_condition
+        # the trivial baselines are worse than the oracle but valid
+        assert result.baselines["flat"]["night"]["60m"]["abs_rel"] > 0
+
+
+def test_predictions_must_cover_every_frame_once(frames):
+    test_set = read_test_set(frames, "robotcar")
+    oracle = [(f.frame_id, load_gt(f, test_set)) for f in test_set.frames]
+    with pytest.raises(ValueError, match="no prediction"):
+        evaluate_predictions(test_set, oracle[1:], EvalConfig(), "robotcar_adds")
+    with pytest.raises(ValueError, match="two predictions"):
+        evaluate_predictions(test_set, oracle + oracle[:1], EvalConfig(), "robotcar_adds")
+    with pytest.raises(ValueError, match="GT resolution"):
+        evaluate_predictions(test_set, [(i, d[:10]) for i, d in oracle], EvalConfig(), "robotcar_adds")
+    with pytest.raises(ProtocolError, match="Mstar"):  # frames of setting M under the RNW/STEPS protocol
+        evaluate_predictions(test_set, oracle, EvalConfig(), "robotcar_rnw")
+
+
+def test_mean_depth_prior_leaves_the_image_out():
+    a = np.array([[2.0, 0.0, 6.0]])
+    b = np.array([[4.0, 0.0, 0.0]])
+    c = np.array([[6.0, 3.0, 0.0]])
+    prior = MeanDepthPrior((1, 3), ["night"])
+    for gt in (a, b, c):
+        prior.add("night", gt)
+    # pixel 0: mean of b, c = 5; pixel 1: only c has GT = 3; pixel 2: no other image -> pooled mean (4+6+3)/3
+    assert prior.leave_one_out("night", a).ravel().tolist() == pytest.approx([5.0, 3.0, 13 / 3])
+    # for c: pixel 0 = mean(2, 4); pixel 1 none other -> pooled (2+6+4)/3 = 4; pixel 2 only a: 6
+    assert prior.leave_one_out("night", c).ravel().tolist() == pytest.approx([3.0, 4.0, 6.0])
+
+
+def test_sample_indices_are_evenly_spaced():
+    assert sample_indices(5, 2) == [0, 4]
+    assert sample_indices(7, 3) == [0, 3, 6]
+    assert sample_indices(2, 5) == [0, 1]
+    assert sample_indices(0, 2) == [] and sample_indices(4, 0) == []
+
+
+def test_a_monodepth2_weights_folder_loads_and_evaluates_as_a_metric_model(frames, tmp_path):
+    torch.manual_seed(1)
+    net = DepthNet(ModelConfig(gcpa=False)).eval()
+    folder = tmp_path / "weights_19"
+    folder.mkdir()
+    torch.save({**net.encoder.state_dict(), "height": SIZE[1], "width": SIZE[0], "use_stereo": False},
+               folder / "encoder.pth")
+    torch.save(net.decoder.state_dict(), folder / "depth.pth")
+    loaded, meta = load_depth_model(folder)
+    assert meta["kind"] == "monodepth2" and meta["size"] == list(SIZE) and meta["backbone"] == "ResNet18"
+    assert meta["prompt_module"] is None
+    image = torch.rand(1, 3, SIZE[1], SIZE[0])
+    np.testing.assert_array_equal(predict_depth(loaded, image, 0.1, 100.0), predict_depth(net, image, 0.1, 100.0))
+    result = run_evaluation(folder, frames, "robotcar", EvalConfig(scaling="none", mean_depth_baseline=False),
+                            progress=False)
+    assert set(result.baselines) == {"flat"}
+    for condition in CONDITIONS:
+        assert result.metrics[condition]["counts"]["60m"]["ratio_median"] == 1.0
+        assert result.metrics[condition]["60m"]["abs_rel"] > 0
+
+
+def test_a_model_file_round_trips(model_file):
+    net, meta = load_depth_model(model_file)
+    assert not net.training
+    assert meta["pose_source"] == "gt" and meta["train_data"] == "translated" and meta["profile"] == "tiny"
+    assert (meta["min_depth"], meta["max_depth"]) == (0.1, 100.0)
