@@ -6,7 +6,10 @@ stages:
     cmd: python -m stages synth --out data/raw/synthetic --timings metrics/synth_timing.json --preview
     deps:
       - pipeline/synthetic
-      - pipeline/geometry
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/transforms.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/camera.py
       - pipeline/data/robotcar/raw.py
       - pipeline/data/errors.py
       - pipeline/utils
@@ -32,7 +35,10 @@ stages:
       - data/raw/synthetic
       - pipeline/synthetic/checks.py
       - pipeline/synthetic/nuscenes_check.py
-      - pipeline/geometry
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/transforms.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/camera.py
       - pipeline/data/robotcar/raw.py
     metrics:
       - metrics/synthetic.json:
@@ -46,7 +52,10 @@ stages:
       - pipeline/data/robotcar
       - pipeline/data/manifest.py
       - pipeline/data/errors.py
-      - pipeline/geometry
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/transforms.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/camera.py
       - pipeline/utils
       - pipeline/config/loader.py
       - pipeline/config/extract.py
@@ -79,7 +88,10 @@ stages:
       - pipeline/data/nuscenes
       - pipeline/data/manifest.py
       - pipeline/data/errors.py
-      - pipeline/geometry
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/transforms.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/camera.py
       - pipeline/utils
       - pipeline/config/loader.py
       - pipeline/config/extract.py

@@ -171,7 +171,9 @@ model:
   init_depth_m: 10.0                  # disparity-head bias: the untrained net predicts ~10 m (null: Monodepth2 init)
 
 pose:
-  source: learned                     # learned (paper: Monodepth2 pose net) | gt (dataset VO/INS/ego poses)
+  source: gt                          # learned (the paper: Monodepth2 pose net) | gt (the dataset's VO/INS/ego
+                                      # poses). The CPU demo uses gt: in its 60 steps a learned pose net (even
+                                      # with velocity supervision) leaves depth at the flat baseline (issue 5 note)
   encoder_layers: 18
   pretrained: null
   output_scale: 0.01                  # Monodepth2 (rotation; translation too unless translation_scale is set)
