@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from stages import evaluate, extract, gan_train, gan_translate, pairs, show, summary, synth, train
+from stages import evaluate, extract, gan_train, gan_translate, pairs, report, show, summary, synth, train
 
 app = typer.Typer(
     name="promptmono",
@@ -29,3 +29,4 @@ app.command("pairs")(pairs.pairs)
 app.command("summary")(summary.summary)
 app.command("train")(train.train)
 app.command("evaluate")(evaluate.evaluate)
+app.command("report")(report.report)
