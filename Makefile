@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	# torch first: the local CPU build; the project's range is then already satisfied.
 	# (sed drops pip's notes about this machine's empty local indexes; pipefail keeps pip's status.)
 	$(PY) -m pip install -q torch==2.13.0 2>&1 | sed '/is ignored/d'
-	$(PY) -m pip install -q -e '.[dev]' 2>&1 | sed '/is ignored/d'
+	$(PY) -m pip install -q -e '.[dev,onnx]' 2>&1 | sed '/is ignored/d'
 	$(PY) -m pip check
 	@touch $(STAMP)
 
@@ -23,7 +23,7 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	dvc repro
-	$(PY) -m stages show-metrics
+	$(PY) -m stages show-metrics --depth
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -218,11 +218,11 @@ train:
       checkpoint_every: 500
       log_every: 20
       preview_every: 500
-    bench:                            # a longer synthetic run for issue 6's comparison table
-      size: {robotcar: [192, 96], nuscenes: [192, 96]}
+    bench:                            # longer synthetic runs for the comparison table (README): 600 steps,
+      size: {robotcar: [192, 96], nuscenes: [192, 96]}   # ~10 min per model on 2 CPU cores
       epochs: 20
       batch_size: 8
-      steps_per_epoch: 40
+      steps_per_epoch: 30
       lr: 0.0001
       lr_final: 0.00001
       final_epochs: 5

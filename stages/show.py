@@ -29,8 +29,21 @@ def show_metrics(
     directory: Annotated[Path, typer.Option("--dir", help="Folder of metric JSON files (DVC metrics).")] = Path(
         "metrics"
     ),
+    depth: Annotated[
+        bool, typer.Option("--depth", help="Only the depth tables of DIR/<dataset>.json (what `make demo` ends with).")
+    ] = False,
 ) -> None:
-    """Print every metrics/**/*.json (what `make demo` ends with)."""
+    """Print every metrics/**/*.json as key/value lines, or with --depth the per-condition depth tables."""
+    if depth:
+        from pipeline.evaluation.tables import depth_table
+
+        found = [directory / f"{d}.json" for d in ("robotcar", "nuscenes") if (directory / f"{d}.json").is_file()]
+        if not found:
+            typer.secho(f"error: {directory}: no robotcar.json / nuscenes.json (run `dvc repro`)", fg="red", err=True)
+            raise typer.Exit(1)
+        for path in found:
+            typer.echo(depth_table(path.stem, json.loads(path.read_text())) + "\n")
+        return
     files = sorted(directory.rglob("*.json"))
     if not files:
         typer.secho(f"error: {directory}: no metric files yet (run `dvc repro` first)", fg="red", err=True)
