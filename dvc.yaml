@@ -231,7 +231,7 @@ stages:
         - loss
         - train.seed
         - train.profile
-        - train.profiles
+        - train.profiles.${train.profile}
         - train.data
         - train.augment
         - train.amp
@@ -256,7 +256,14 @@ stages:
         - data/interim/${item}/frames.parquet
         - data/interim/${item}/images
         - data/interim/${item}/gt
-        - pipeline/evaluation
+        - pipeline/evaluation/__init__.py
+        - pipeline/evaluation/evaluate.py
+        - pipeline/evaluation/inference.py
+        - pipeline/evaluation/metrics.py
+        - pipeline/evaluation/paper.py
+        - pipeline/evaluation/protocols.py
+        - pipeline/evaluation/report.py
+        - pipeline/evaluation/testset.py
         - pipeline/models/resnet.py
         - pipeline/models/encoder.py
         - pipeline/models/depth_decoder.py
