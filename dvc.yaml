@@ -239,9 +239,8 @@ stages:
         - train.deterministic
       outs:
         - models/promptmono/${item}
-        - models/checkpoints/promptmono-${item}:
-            cache: false
-            persist: true
+      # --checkpoints is scratch space, deliberately not an output: DVC neither caches nor deletes it, so a
+      # killed run resumes from it; a run uses it only when its fingerprint (params + data) matches
       metrics:
         - metrics/train/${item}.json:
             cache: false

@@ -4,7 +4,20 @@ from __future__ import annotations
 
 import typer
 
-from stages import evaluate, extract, gan_train, gan_translate, pairs, report, show, summary, synth, train
+from stages import (
+    evaluate,
+    export,
+    extract,
+    gan_train,
+    gan_translate,
+    pairs,
+    predict,
+    report,
+    show,
+    summary,
+    synth,
+    train,
+)
 
 app = typer.Typer(
     name="promptmono",
@@ -30,3 +43,5 @@ app.command("summary")(summary.summary)
 app.command("train")(train.train)
 app.command("evaluate")(evaluate.evaluate)
 app.command("report")(report.report)
+app.command("predict")(predict.predict)
+app.command("export")(export.export)
