@@ -256,15 +256,18 @@ def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(tiny_robotcar, 
 
 
 def test_torchrun_two_cpu_processes_train_and_write_one_checkpoint(tiny_robotcar, tmp_path):
+    """DDP over gloo with both nets wrapped (learned pose + velocity term): 3 steps, one checkpoint file."""
     args = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2", "-m", "stages",
             *_train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt", "--set",
-                         "train.profiles.tiny.epochs=1")]
+                         "train.profiles.tiny.epochs=1", "--set", "pose.source=learned",
+                         "--set", "loss.velocity_weight=0.05")]
     env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
     done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     state = _state(tmp_path / "ckpt" / "last.pt")
     assert state["step"] == 3 and sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["last.pt"]
-    assert _state(tmp_path / "out" / "model.pt")["steps"] == 3
+    model = _state(tmp_path / "out" / "model.pt")
+    assert model["steps"] == 3 and model["pose"] is not None and state["pose"] is not None
 
 
 def test_train_errors_are_one_line(runner, tiny_robotcar, tmp_path):

@@ -44,12 +44,15 @@ def source_poses(batch: dict, pose_net, pose_source: str) -> tuple[dict[int, tor
         t_world = batch["T_world_cam"]
         return {s: relative_pose(t_world[:, 0], t_world[:, s]).float() for s in SOURCES}, []
     frames = batch["easy_aug"]
+    # Monodepth2 pairing: (source, target) inverted for a source before the target, (target, source)
+    # otherwise. Both pairs go through the pose net in one call (one forward per step, as DDP requires).
+    firsts = [frames[:, s] if frame_id < 0 else frames[:, 0] for s, frame_id in SOURCES.items()]
+    seconds = [frames[:, 0] if frame_id < 0 else frames[:, s] for s, frame_id in SOURCES.items()]
+    axisangles, translations_all = pose_net(torch.cat(firsts), torch.cat(seconds))
     out, translations = {}, []
-    for s, frame_id in SOURCES.items():
-        if frame_id < 0:  # Monodepth2 pairing: (source, target), inverted
-            axisangle, translation = pose_net(frames[:, s], frames[:, 0])
-        else:
-            axisangle, translation = pose_net(frames[:, 0], frames[:, s])
+    for (s, frame_id), axisangle, translation in zip(
+        SOURCES.items(), axisangles.chunk(len(SOURCES)), translations_all.chunk(len(SOURCES))
+    ):
         out[s] = transformation_from_parameters(axisangle.float(), translation.float(), invert=frame_id < 0)
         translations.append(translation.float())
     return out, translations
