@@ -22,14 +22,16 @@ queue t3-baseline      -S model.gcpa=false -S loss.sd_weight=0
 queue t3-with-sd       -S model.gcpa=false -S loss.sd_weight=4
 queue t3-with-gcpa     -S model.gcpa=true  -S loss.sd_weight=0
 queue t3-full          -S model.gcpa=true  -S loss.sd_weight=4
-# Table 4 (prompt module design)
-queue t4-pgm-pim       -S model.gcpa=true -S model.prompt=pgm_pim
-queue t4-gcpa-no-cgpb  -S model.gcpa=true -S model.prompt=gcpa -S model.cgpb=false
+# Table 4 (prompt module design). The paper's Table 4 "GCPA" row repeats Table 3's "w/ GCPA" row digit for
+# digit, so Table 4 was trained without L_sd: the rows below use sd_weight 0 and compare with t3-with-gcpa.
+queue t4-pgm-pim       -S model.gcpa=true -S model.prompt=pgm_pim -S loss.sd_weight=0
+queue t4-gcpa-no-cgpb  -S model.gcpa=true -S model.prompt=gcpa -S model.cgpb=false -S loss.sd_weight=0
 # Table 1 train-data rows: Monodepth2 on day only / night only (baseline decoder, no L_sd)
 queue t1-md2-day       -S train.data=day   -S model.gcpa=false -S loss.sd_weight=0
 queue t1-md2-night     -S train.data=night -S model.gcpa=false -S loss.sd_weight=0
 # Table 1/2 "v" rows: learned pose with weak velocity supervision
-queue t2-velocity      -S pose.source=learned -S pose.translation_scale=1.0 -S loss.velocity_weight=0.05
+queue t2-velocity      -S pose.source=learned -S pose.translation_scale=1.0 -S loss.velocity_weight=0.05 \
+                       -S eval.scaling=none   # metric depth: scored without median scaling
 
 dvc exp run --run-all --jobs 1
 .venv/bin/python -m stages report --exps --out reports/experiments.md
