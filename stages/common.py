@@ -29,6 +29,10 @@ MetricsOption = Annotated[Optional[Path], typer.Option(help="Also write the summ
 DeviceOption = Annotated[
     str, typer.Option(envvar="PROMPTMONO_DEVICE", help="torch device (cpu, cuda, cuda:1). Machine-local.")
 ]
+# Shared by train / evaluate / predict: "auto" picks CUDA when it is available.
+AutoDeviceOption = Annotated[
+    str, typer.Option(envvar="PROMPTMONO_DEVICE", help="auto (CUDA when available) | cpu | cuda | cuda:N.")
+]
 
 
 def load(params: Path, overrides: Optional[list[str]]) -> Params:

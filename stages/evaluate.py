@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from stages.common import ParamsOption, SetOption, fail, load, write_metrics
+from stages.common import AutoDeviceOption, ParamsOption, SetOption, fail, load, write_metrics
 
 
 def metrics_document(result) -> dict:
@@ -44,9 +44,7 @@ def evaluate(
     data_label: Annotated[
         Optional[str], typer.Option(help="What the frames are, for the report's 'ours (this run, ...)' rows.")
     ] = None,
-    device: Annotated[
-        str, typer.Option(envvar="PROMPTMONO_DEVICE", help="auto (CUDA when available) | cpu | cuda | cuda:N.")
-    ] = "auto",
+    device: AutoDeviceOption = "auto",
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from stages.common import fail
+from stages.common import AutoDeviceOption, fail
 
 
 def predict(
@@ -27,9 +27,7 @@ def predict(
     batch_size: Annotated[int, typer.Option(min=1, help="Frames per forward pass.")] = 4,
     every_nth: Annotated[int, typer.Option(min=1, help="Videos: predict every k-th frame (1: all).")] = 1,
     recursive: Annotated[bool, typer.Option(help="Also collect the subfolders of folder arguments.")] = False,
-    device: Annotated[
-        str, typer.Option(envvar="PROMPTMONO_DEVICE", help="auto (CUDA when available) | cpu | cuda | cuda:N.")
-    ] = "auto",
+    device: AutoDeviceOption = "auto",
 ) -> None:
     """Predict depth for images, folders of images / videos and video files with a PromptMono model.pt or
     Monodepth2 weights.

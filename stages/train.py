@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from stages.common import MetricsOption, ParamsOption, SetOption, fail, load, write_metrics
+from stages.common import AutoDeviceOption, MetricsOption, ParamsOption, SetOption, fail, load, write_metrics
 
 
 def train(
@@ -20,9 +20,7 @@ def train(
         Path, typer.Option(help="Folder of the resumable checkpoint last.pt (kept between runs; train.resume).")
     ],
     metrics: MetricsOption = None,
-    device: Annotated[
-        str, typer.Option(envvar="PROMPTMONO_DEVICE", help="auto (CUDA when available) | cpu | cuda | cuda:N.")
-    ] = "auto",
+    device: AutoDeviceOption = "auto",
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:
