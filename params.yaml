@@ -200,6 +200,7 @@ train:
   cpu_bf16: false
   deterministic: true
   threads: null
+  image_cache_mb: 1024                # decoded images kept in memory per data process (0 = off); results unchanged
   augment:                            # Monodepth2 (same draw for all frames of a sample)
     colour_probability: 0.5
     brightness: [0.8, 1.2]

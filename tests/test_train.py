@@ -111,6 +111,12 @@ def test_dataset_item_shapes_and_flip_mirrors_intrinsics(tiny_robotcar):
     assert flipped["K"][0, 2] == pytest.approx(95 - plain["K"][0, 2].item())
     # K scaled from 512x256 with pixel centres at integers
     assert plain["K"][0, 0] == pytest.approx(table["fx"][0] * 96 / 512, rel=1e-6)
+    cached = TrainDataset(table, poses, hard, (96, 64), AugmentConfig(), 0, cache_bytes=2**26)
+    uncached = TrainDataset(table, poses, hard, (96, 64), AugmentConfig(), 0)
+    for key in [(0, "night", 0), (1, "identity", 0), (0, "night", 1), (0, "night", 0)]:  # hits after the first
+        a, b = cached[key], uncached[key]
+        assert all(torch.equal(a[k], b[k]) for k in a)
+    assert cached.cache.used > 0 and len(cached.cache.images) >= 4
     night_only = training_table("night", pairs, meta, frames, tiny_robotcar["frames"])
     assert night_only[2] == {"identity": 1.0} and night_only[0]["easy_target"].str.contains("2014-12-16").all()
 

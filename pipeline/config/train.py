@@ -83,6 +83,7 @@ class TrainConfig:
     cpu_bf16: bool = False
     deterministic: bool = True  # torch.use_deterministic_algorithms (CPU runs are bit-reproducible)
     threads: Optional[int] = None  # torch intra-op threads (null: torch's default)
+    image_cache_mb: int = 1024  # decoded training images kept in memory per data process (0 = off); results unchanged
 
     def selected(self, name: Optional[str] = None) -> TrainProfile:
         name = name or self.profile

@@ -49,6 +49,30 @@ def _k_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     return k
 
 
+class ImageCache:
+    """Decoded, resized images by path, up to ``budget_bytes`` (first come, first kept; no eviction).
+
+    An epoch reads every sample's three easy frames and its hard view again; keeping them decoded at
+    the network size saves the PNG/JPEG decode and resize (~0.15 s per batch of 8 on 2 CPU cores at
+    192x96). The images are read-only, so the cache cannot change what a step sees."""
+
+    def __init__(self, budget_bytes: int) -> None:
+        self.budget = budget_bytes
+        self.used = 0
+        self.images: dict[str, np.ndarray] = {}
+
+    def get(self, path: str | Path, size: tuple[int, int]) -> np.ndarray:
+        key = str(path)
+        image = self.images.get(key)
+        if image is None:
+            image = load_rgb(path, size)
+            if self.used + image.nbytes <= self.budget:
+                image.setflags(write=False)
+                self.images[key] = image
+                self.used += image.nbytes
+        return image
+
+
 class TrainDataset(Dataset):
     def __init__(
         self,
@@ -59,6 +83,7 @@ class TrainDataset(Dataset):
         augment: AugmentConfig,
         seed: int,
         augment_enabled: bool = True,
+        cache_bytes: int = 0,
     ) -> None:
         self.table = table.reset_index(drop=True)
         self.poses = poses
@@ -67,6 +92,7 @@ class TrainDataset(Dataset):
         self.augment = augment
         self.seed = seed
         self.augment_enabled = augment_enabled
+        self.cache = ImageCache(cache_bytes)
 
     def __len__(self) -> int:
         return len(self.table)
@@ -76,8 +102,8 @@ class TrainDataset(Dataset):
         row = self.table.iloc[row_i]
         rng = np.random.default_rng([self.seed, epoch, row_i])
         draw = draw_augmentation(self.augment, rng, self.augment_enabled)
-        easy = np.stack([load_rgb(row[f"easy_{s}"], self.size) for s in SLOTS])
-        hard = easy[0] if view == IDENTITY_VIEW else load_rgb(self.hard[view][row_i], self.size)
+        easy = np.stack([self.cache.get(row[f"easy_{s}"], self.size) for s in SLOTS])
+        hard = easy[0] if view == IDENTITY_VIEW else self.cache.get(self.hard[view][row_i], self.size)
         fx, fy, cx, cy = scaled_intrinsics(row, self.size)
         poses = np.stack([self.poses[s][row_i] for s in SLOTS])
         if draw.flip:
@@ -85,7 +111,7 @@ class TrainDataset(Dataset):
             fx, fy, cx, cy = flip_intrinsics(fx, fy, cx, cy, self.size[0])
             poses = np.stack([flip_pose(p) for p in poses])
         easy_t = torch.from_numpy(np.ascontiguousarray(easy)).permute(0, 3, 1, 2)
-        hard_t = torch.from_numpy(np.ascontiguousarray(hard)).permute(2, 0, 1)
+        hard_t = torch.from_numpy(np.array(hard, dtype=np.float32, order="C")).permute(2, 0, 1)  # a copy
         if draw.colour is not None:
             easy_aug, hard_aug = colour_jitter(easy_t, draw.colour), colour_jitter(hard_t, draw.colour)
         else:

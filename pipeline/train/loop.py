@@ -189,7 +189,7 @@ def run_training(
         pose_train = DDP(pose, device_ids=ids) if pose is not None else None
 
     view_seed = int(pairs_meta.get("seed", params.pairs.seed))
-    ds = TrainDataset(table, poses, hard, size, cfg.augment, cfg.seed)
+    ds = TrainDataset(table, poses, hard, size, cfg.augment, cfg.seed, cache_bytes=cfg.image_cache_mb * 2**20)
     plan = GlobalPlan(len(table), prof, cfg.seed, view_seed, probs, start, info.rank, info.world)
     loader = DataLoader(
         ds, batch_sampler=plan, num_workers=cfg.workers, pin_memory=device.type == "cuda",
