@@ -224,6 +224,16 @@ def test_two_runs_with_the_same_params_give_identical_weights(runner, tiny_robot
     assert not _same_weights(a["depth"], _state(tmp_path / "o2" / "model.pt")["depth"])
 
 
+def test_run_only_keys_do_not_change_the_resume_fingerprint():
+    from pipeline.train.loop import run_fingerprint_sections, trained_sections
+
+    a = load_params(PARAMS, ["train.workers=0", "train.image_cache_mb=0"])
+    b = load_params(PARAMS, ["train.workers=2", "train.image_cache_mb=64", "train.threads=1"])
+    c = load_params(PARAMS, ["train.seed=5"])
+    fa, fb, fc = (run_fingerprint_sections(trained_sections(p)) for p in (a, b, c))
+    assert fa == fb and fa != fc
+
+
 def test_a_finished_checkpoint_of_other_params_is_not_resumed(runner, tiny_robotcar, first_run, tmp_path):
     import shutil
 

@@ -52,6 +52,16 @@ LIVE_DIR = "dvclive"
 SUMMARY_FILE = "train.json"
 
 
+#: train.* keys that never change what a run computes (excluded from the resume fingerprint, so a run
+#: killed with 2 workers may resume with 0, and from the DVC params of the train stage)
+RUN_ONLY_KEYS = ("resume", "workers", "threads", "image_cache_mb")
+
+
+def run_fingerprint_sections(sections: dict[str, Any]) -> dict[str, Any]:
+    """``sections`` without :data:`RUN_ONLY_KEYS` (what the resume fingerprint hashes)."""
+    return sections | {"train": {k: v for k, v in sections["train"].items() if k not in RUN_ONLY_KEYS}}
+
+
 def trained_sections(params: Params) -> dict[str, Any]:
     """The params a trained model depends on (recorded in checkpoints and model files)."""
     return {"model": to_dict(params.model), "pose": to_dict(params.pose), "loss": to_dict(params.loss),
@@ -152,8 +162,9 @@ def run_training(
     total_steps = n_batches * prof.epochs
     sections = trained_sections(params)
     frames_print = frames_meta.get("root_fingerprint") or frames_meta.get("raw_fingerprint")
-    fingerprint = stable_token({"params": sections, "dataset": dataset, "frames": frames_print, "pairs": pairs_meta,
-                                "samples": table["target_id"].tolist(), "world": info.world})
+    fingerprint = stable_token({"params": run_fingerprint_sections(sections), "dataset": dataset,
+                                "frames": frames_print, "pairs": pairs_meta, "samples": table["target_id"].tolist(),
+                                "world": info.world})
 
     depth, pose, init_info = build_nets(params, device)
     parameters = [p for net in (depth, pose) if net is not None for p in net.parameters() if p.requires_grad]
