@@ -5,7 +5,8 @@
 #
 #   experiments/ablations.sh                 # the current train.profile (demo: minutes per row on a CPU)
 #   PROFILE=bench experiments/ablations.sh   # longer synthetic runs; PROFILE=paper on real data + GPU
-#   TARGETS="train@robotcar evaluate@robotcar" experiments/ablations.sh   # one dataset only
+#   TARGETS="train@robotcar evaluate@robotcar" REPORT_ARGS="--dataset robotcar" experiments/ablations.sh
+#                                            # one dataset only (the other's metrics would be the workspace's)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PROFILE_SET=()
@@ -34,4 +35,5 @@ queue t2-velocity      -S pose.source=learned -S pose.translation_scale=1.0 -S l
                        -S eval.scaling=none   # metric depth: scored without median scaling
 
 dvc exp run --run-all --jobs 1
-.venv/bin/python -m stages report --exps --out reports/experiments.md
+read -r -a REPORT_EXTRA <<< "${REPORT_ARGS:-}"
+.venv/bin/python -m stages report --exps "${REPORT_EXTRA[@]}" --out reports/experiments.md
