@@ -218,6 +218,7 @@ stages:
         - pipeline/losses
         - pipeline/data/pairs.py
         - pipeline/data/manifest.py
+        - pipeline/data/images.py
         - pipeline/utils/atomic.py
         - pipeline/utils/hashing.py
         - pipeline/config/loader.py
@@ -272,6 +273,8 @@ stages:
         - pipeline/models/checkpoint.py
         - pipeline/geometry/warp.py
         - pipeline/train/state.py
+        - pipeline/train/device.py
+        - pipeline/data/images.py
         - pipeline/data/manifest.py
         - pipeline/data/robotcar/groundtruth.py
         - pipeline/data/nuscenes/groundtruth.py
@@ -304,8 +307,7 @@ stages:
             template: scatter
             x_label: GT depth bin centre (m)
             y_label: abs_rel
-        - reports/${item}_qualitative.png:
-            cache: false
+        - reports/${item}_qualitative.png   # a 1-2 MB figure: cached by DVC, not committed to git
 
 plots:
   - data/raw/synthetic/preview.png

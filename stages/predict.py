@@ -42,9 +42,10 @@ def predict(
     Inputs that would write the same output name are refused."""
     from pipeline.config import ConfigError
     from pipeline.data.errors import DataError
-    from pipeline.evaluation.inference import load_depth_model, resolve_device
+    from pipeline.evaluation.inference import load_depth_model
     from pipeline.evaluation.predict_files import collect_inputs, predict_paths
     from pipeline.models.checkpoint import CheckpointError
+    from pipeline.train.device import resolve_device
 
     try:
         torch_device = resolve_device(device)

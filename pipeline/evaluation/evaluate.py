@@ -32,12 +32,11 @@ import numpy as np
 import torch
 
 from pipeline.config.evaluation import EvalConfig
+from pipeline.data.images import read_rgb
 from pipeline.evaluation.inference import (
     load_depth_model,
     load_image,
     predict_disparity,
-    read_rgb,
-    resolve_device,
     to_gt_resolution,
 )
 from pipeline.evaluation.metrics import (
@@ -50,6 +49,7 @@ from pipeline.evaluation.metrics import (
 )
 from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
 from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
+from pipeline.train.device import resolve_device
 
 BASELINES = ("flat", "mean_depth")
 #: depth of the flat baseline before median scaling (any positive constant gives the same metrics)

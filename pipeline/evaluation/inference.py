@@ -15,14 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Optional
 
 import cv2
 import numpy as np
 import torch
 
 from pipeline.config import ModelConfig, build
-from pipeline.data.errors import DataError
+from pipeline.data.images import load_rgb
 from pipeline.geometry.warp import disp_to_depth
 from pipeline.models.checkpoint import (
     DEPTH_DECODER_FILE,
@@ -37,7 +36,6 @@ from pipeline.train.state import read_model
 
 #: a key only ResNet-50 (bottleneck blocks) has in a Monodepth2 encoder.pth (models.md §1.7)
 RESNET50_MARKER_KEY = "encoder.layer1.0.conv3.weight"
-MAX_PIXEL_VALUE = 255.0
 
 
 def _train_section(params: dict, section: str) -> dict:
@@ -104,22 +102,7 @@ def load_depth_model(path: str | Path) -> tuple[DepthNet, dict]:
 
 def load_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
     """RGB float32 ``(3, H, W)`` in [0, 1] of an extracted image, INTER_AREA-resized to ``size`` = (W, H)."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise DataError(f"{path}: expected a readable test image, got none")
-    w, h = size
-    if image.shape[:2] != (h, w):
-        image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
-    rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / MAX_PIXEL_VALUE
-    return np.ascontiguousarray(rgb.transpose(2, 0, 1))
-
-
-def read_rgb(path: str | Path) -> np.ndarray:
-    """uint8 ``(H, W, 3)`` RGB of an image file (for figures)."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise DataError(f"{path}: expected a readable test image, got none")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return np.ascontiguousarray(load_rgb(path, size).transpose(2, 0, 1))
 
 
 def predict_disparity(net: torch.nn.Module, images: torch.Tensor, min_depth: float, max_depth: float) -> np.ndarray:
@@ -155,13 +138,3 @@ def to_gt_resolution(disparity: np.ndarray, size: tuple[int, int], resize: str) 
         up = torch.nn.functional.interpolate(depth, size=(h, w), mode="bilinear", align_corners=True)
         return up[0, 0].numpy()
     raise ValueError(f"unknown resize mode {resize!r}")
-
-
-def resolve_device(name: Optional[str]) -> torch.device:
-    """``auto`` (CUDA when available) | cpu | cuda | cuda:N; DataError for CUDA on a machine without it."""
-    if name in (None, "auto"):
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    device = torch.device(name)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise DataError(f"device {name!r}: CUDA is not available here (use --device cpu)")
-    return device

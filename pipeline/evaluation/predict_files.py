@@ -37,7 +37,8 @@ import torch
 from tqdm import tqdm
 
 from pipeline.data.errors import DataError
-from pipeline.evaluation.inference import MAX_PIXEL_VALUE, predict_disparity
+from pipeline.data.images import network_rgb
+from pipeline.evaluation.inference import predict_disparity
 from pipeline.train.previews import colourise
 from pipeline.utils.atomic import atomic_write_bytes
 
@@ -193,11 +194,7 @@ def expected_frames(sources: Sequence[Source]) -> int:
 
 def network_input(bgr: np.ndarray, size: Sequence[int]) -> np.ndarray:
     """RGB float32 ``(3, H, W)`` in [0, 1] of a BGR uint8 frame, INTER_AREA-resized to ``size`` = (W, H)."""
-    w, h = size
-    if bgr.shape[:2] != (h, w):
-        bgr = cv2.resize(bgr, (w, h), interpolation=cv2.INTER_AREA)
-    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / MAX_PIXEL_VALUE
-    return np.ascontiguousarray(rgb.transpose(2, 0, 1))
+    return np.ascontiguousarray(network_rgb(bgr, tuple(size)).transpose(2, 0, 1))
 
 
 def _batches(items: Iterator, size: int) -> Iterator[list]:

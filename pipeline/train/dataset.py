@@ -15,26 +15,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 import torch
 from torch.utils.data import Dataset
 
 from pipeline.config import IDENTITY_VIEW, AugmentConfig
+from pipeline.data.images import load_rgb
 from pipeline.train.augment import colour_jitter, draw_augmentation, flip_intrinsics, flip_pose
-from pipeline.train.samples import SLOTS, TrainDataError
-
-
-def load_rgb(path: str | Path, size: tuple[int, int]) -> np.ndarray:
-    """An image file as (H, W, 3) float32 RGB in [0, 1] at ``size = (width, height)`` (area resampling)."""
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise TrainDataError(f"{path}: missing or unreadable image (re-run `dvc repro` to restore it)")
-    w, h = size
-    if (bgr.shape[1], bgr.shape[0]) != (w, h):
-        bgr = cv2.resize(bgr, (w, h), interpolation=cv2.INTER_AREA)
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0
+from pipeline.train.samples import SLOTS
 
 
 def scaled_intrinsics(row: pd.Series, size: tuple[int, int]) -> tuple[float, float, float, float]:

@@ -32,6 +32,7 @@ from pipeline.models.depth_net import DepthNet
 from pipeline.models.pose import PoseNet
 from pipeline.train import distributed
 from pipeline.train.dataset import TrainDataset
+from pipeline.train.device import resolve_device
 from pipeline.train.previews import preview
 from pipeline.train.sampler import batches_per_epoch, epoch_batches
 from pipeline.train.samples import TrainDataError, training_table
@@ -66,15 +67,6 @@ def trained_sections(params: Params) -> dict[str, Any]:
     """The params a trained model depends on (recorded in checkpoints and model files)."""
     return {"model": to_dict(params.model), "pose": to_dict(params.pose), "loss": to_dict(params.loss),
             "train": to_dict(params.train), "pairs": to_dict(params.pairs)}
-
-
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(name)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise TrainDataError(f"device {name!r}: CUDA is not available here (use --device cpu)")
-    return dev
 
 
 class GlobalPlan:
