@@ -10,9 +10,12 @@ stages:
       - pipeline/geometry/transforms.py
       - pipeline/geometry/rotations.py
       - pipeline/geometry/camera.py
+      - pipeline/geometry/geodesy.py
       - pipeline/data/robotcar/raw.py
+      - pipeline/data/depth_png.py
       - pipeline/data/errors.py
       - pipeline/utils
+      - pipeline/config/schema.py
       - pipeline/config/loader.py
       - pipeline/config/synth.py
       - stages/synth.py
@@ -40,6 +43,8 @@ stages:
       - pipeline/geometry/rotations.py
       - pipeline/geometry/camera.py
       - pipeline/data/robotcar/raw.py
+      - pipeline/data/depth_png.py
+      - pipeline/data/errors.py
     metrics:
       - metrics/synthetic.json:
           cache: false
@@ -50,6 +55,7 @@ stages:
     deps:
       - ${extract.robotcar.root}
       - pipeline/data/robotcar
+      - pipeline/data/depth_png.py
       - pipeline/data/manifest.py
       - pipeline/data/errors.py
       - pipeline/geometry/__init__.py
@@ -57,6 +63,7 @@ stages:
       - pipeline/geometry/rotations.py
       - pipeline/geometry/camera.py
       - pipeline/utils
+      - pipeline/config/schema.py
       - pipeline/config/loader.py
       - pipeline/config/extract.py
       - stages/extract.py
@@ -93,6 +100,7 @@ stages:
       - pipeline/geometry/rotations.py
       - pipeline/geometry/camera.py
       - pipeline/utils
+      - pipeline/config/schema.py
       - pipeline/config/loader.py
       - pipeline/config/extract.py
       - stages/extract.py
@@ -126,7 +134,8 @@ stages:
         - pipeline/data/manifest.py
         - pipeline/data/errors.py
         - pipeline/utils/atomic.py
-        - pipeline/config/loader.py
+        - pipeline/config/schema.py
+      - pipeline/config/loader.py
         - pipeline/config/translation.py
         - stages/gan_train.py
       params:
@@ -158,7 +167,8 @@ stages:
         - pipeline/data/manifest.py
         - pipeline/data/errors.py
         - pipeline/utils/atomic.py
-        - pipeline/config/loader.py
+        - pipeline/config/schema.py
+      - pipeline/config/loader.py
         - pipeline/config/translation.py
         - stages/gan_translate.py
       params:
@@ -185,7 +195,8 @@ stages:
         - pipeline/data/manifest.py
         - pipeline/data/errors.py
         - pipeline/utils/atomic.py
-        - pipeline/config/loader.py
+        - pipeline/config/schema.py
+      - pipeline/config/loader.py
         - pipeline/config/pairs.py
         - pipeline/config/translation.py
         - stages/pairs.py
@@ -221,7 +232,10 @@ stages:
         - pipeline/data/images.py
         - pipeline/utils/atomic.py
         - pipeline/utils/hashing.py
-        - pipeline/config/loader.py
+        - pipeline/utils/device.py
+        - pipeline/utils/colour.py
+        - pipeline/config/schema.py
+      - pipeline/config/loader.py
         - pipeline/config/model.py
         - pipeline/config/loss.py
         - pipeline/config/train.py
@@ -272,14 +286,15 @@ stages:
         - pipeline/models/depth_net.py
         - pipeline/models/checkpoint.py
         - pipeline/geometry/warp.py
-        - pipeline/train/state.py
-        - pipeline/train/device.py
+        - pipeline/utils/device.py
+        - pipeline/data/depth_png.py
         - pipeline/data/images.py
         - pipeline/data/manifest.py
         - pipeline/data/robotcar/groundtruth.py
         - pipeline/data/nuscenes/groundtruth.py
         - pipeline/utils/atomic.py
-        - pipeline/config/loader.py
+        - pipeline/config/schema.py
+      - pipeline/config/loader.py
         - pipeline/config/model.py
         - pipeline/config/evaluation.py
         - stages/evaluate.py

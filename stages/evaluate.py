@@ -64,11 +64,12 @@ def evaluate(
     from pipeline.evaluation.protocols import ProtocolError
     from pipeline.evaluation.report import write_per_image, write_report
     from pipeline.models.checkpoint import CheckpointError
+    from pipeline.utils.device import DeviceError
 
     cfg = load(params, set_).eval
     try:
         result = run_evaluation(model, frames, dataset, cfg, device=device, progress=True, log=typer.echo)
-    except (ConfigError, DataError, ManifestError, ProtocolError, CheckpointError) as e:
+    except (ConfigError, DataError, ManifestError, ProtocolError, CheckpointError, DeviceError) as e:
         fail(str(e))
     n_frames = sum(result.metrics[c]["counts"]["frames"] for c in result.conditions)
     label = data_label or f"{frames}: {n_frames} test frames"

@@ -45,7 +45,7 @@ def predict(
     from pipeline.evaluation.inference import load_depth_model
     from pipeline.evaluation.predict_files import collect_inputs, predict_paths
     from pipeline.models.checkpoint import CheckpointError
-    from pipeline.train.device import resolve_device
+    from pipeline.utils.device import DeviceError, resolve_device
 
     try:
         torch_device = resolve_device(device)
@@ -53,7 +53,7 @@ def predict(
         net, meta = load_depth_model(checkpoint)
         written = predict_paths(net, meta, sources, out, save_npy=npy, batch_size=batch_size, device=torch_device,
                                 progress=True)
-    except (ConfigError, DataError, CheckpointError) as e:
+    except (ConfigError, DataError, CheckpointError, DeviceError) as e:
         fail(str(e))
     pngs = sum(1 for p in written if p.suffix == ".png")
     typer.echo(json.dumps({"depth_maps": pngs, "files": len(written), "out": str(out), "inputs": len(sources)},

@@ -38,11 +38,12 @@ def train(
     from pipeline.data.errors import DataError
     from pipeline.models.checkpoint import CheckpointError
     from pipeline.train.loop import run_training
+    from pipeline.utils.device import DeviceError
 
     p = load(params, set_)
     try:
         summary = run_training(p, dataset, frames, pairs, out, checkpoints, device, progress=typer.echo)
-    except (ConfigError, DataError, CheckpointError) as e:
+    except (ConfigError, DataError, CheckpointError, DeviceError) as e:
         fail(str(e))
     if not summary:  # a non-zero rank of a torchrun job
         return

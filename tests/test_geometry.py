@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pipeline.geometry.camera import backproject, inverse_warp, project, transform
 from pipeline.geometry.transforms import (
@@ -66,3 +67,42 @@ def test_inverse_warp_of_a_fronto_parallel_plane_is_a_shift():
     assert valid[:, 10:].all() and not valid[:, :10].any()
     assert np.allclose(warped[..., 0][valid], (uu - 10)[valid], atol=1e-3)
     assert np.allclose(transform(np.eye(4), np.ones((2, 3))), 1)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# UTM <-> WGS84 (pipeline.geometry.geodesy)
+# ---------------------------------------------------------------------------------------------------------
+
+# (northing, easting) in UTM zone 30N -> (latitude, longitude), computed once with PROJ 9 (pyproj,
+# EPSG:32630 -> EPSG:4326); the first row is the synthetic world's origin in Oxford.
+_UTM30_REFERENCE = [
+    (5735800.0, 620100.0, 51.76019789289783, -1.2597806324539298),
+    (5736789.012, 620123.456, 51.769081277900376, -1.2590989786961233),
+    (6000000.0, 400000.0, 54.138373317799946, -4.530701256355122),
+    (5500000.0, 700000.0, 49.61941719188828, -0.23094225278610908),
+    (0.0, 500000.0, 0.0, -3.0),
+]
+
+
+def test_utm_to_wgs84_matches_proj_to_a_millimetre():
+    from pipeline.geometry.geodesy import utm_to_wgs84, wgs84_to_utm
+
+    for n, e, lat_ref, lon_ref in _UTM30_REFERENCE:
+        lat, lon = utm_to_wgs84(n, e, 30)
+        assert abs(lat - lat_ref) * 111_200 < 1e-3  # metres along the meridian
+        assert abs(lon - lon_ref) * 111_200 * np.cos(np.deg2rad(lat_ref)) < 1e-3
+        n2, e2 = wgs84_to_utm(lat_ref, lon_ref, 30)
+        assert abs(n2 - n) < 1e-3 and abs(e2 - e) < 1e-3
+
+
+def test_utm_round_trip_and_zone_checks():
+    from pipeline.geometry.geodesy import utm_to_wgs84, wgs84_to_utm
+
+    n = np.array([5.70e6, 5.75e6, 5.80e6])
+    e = np.array([450_000.0, 620_100.0, 700_000.0])
+    lat, lon = utm_to_wgs84(n, e, 30)
+    assert np.all((lat > 51) & (lat < 53)) and np.all((lon > -4) & (lon < 0))
+    n2, e2 = wgs84_to_utm(lat, lon, 30)
+    assert np.max(np.abs(n2 - n)) < 1e-3 and np.max(np.abs(e2 - e)) < 1e-3
+    with pytest.raises(ValueError, match="zone"):
+        utm_to_wgs84(0.0, 500_000.0, 61)

@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from pipeline.config import NuScenesExtractConfig
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.errors import DataError
 from pipeline.data.manifest import pose_matrix, read_frames, validate_frames
 from pipeline.data.nuscenes import extract as ex
@@ -56,7 +57,7 @@ def read_rgb(path: Path) -> np.ndarray:
 
 
 def exact_depth(raw: Path, token: str) -> np.ndarray:
-    return np.load(raw / "synthetic_gt" / "depth" / f"{token}.npy")
+    return decode_depth_png(raw / "synthetic_gt" / "depth" / f"{token}.png")
 
 
 def resample_depth(depth: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.geometry.transforms import quat_wxyz_to_matrix, rot_z
 from pipeline.synthetic import nuscenes_format as nf
 from pipeline.synthetic.nuscenes_check import devkit_projection_check
@@ -279,7 +280,7 @@ def test_scenes_json_and_depth_files(tree, nusc):
     }
     for sd in nusc.sample_data:
         if sd["channel"] == "CAM_FRONT":
-            d = np.load(tree / nf.depth_filename(sd["token"]))
+            d = decode_depth_png(tree / nf.depth_filename(sd["token"]))
             assert d.dtype == np.float32 and d.shape == (900, 1600)
         else:
             pts = np.fromfile(tree / sd["filename"], dtype="<f4")

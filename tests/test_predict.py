@@ -17,8 +17,8 @@ from pipeline.config import LossConfig, ModelConfig, PoseConfig, TrainConfig, to
 from pipeline.data.errors import DataError
 from pipeline.evaluation.inference import load_depth_model
 from pipeline.evaluation.predict_files import collect_inputs, is_metric, predict_paths
+from pipeline.models.checkpoint import MODEL_FORMAT
 from pipeline.models.depth_net import DepthNet
-from pipeline.train.state import MODEL_FORMAT
 from stages import export as export_stage
 from stages import predict as predict_stage
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pipeline.config import CropSetting, RobotCarExtractConfig
-from pipeline.data import manifest
+from pipeline.data import depth_png, manifest
 from pipeline.data.errors import DataError
 from pipeline.data.robotcar import extract as ex
 from pipeline.data.robotcar import groundtruth as gtm
@@ -357,7 +357,7 @@ def test_gt_of_a_flat_wall_is_the_wall_distance(tmp_path):
     assert summary["counts"]["test"]["day-clear"]["targets"] == 3
     assert summary["counts"]["train"]["day-clear"]["targets"] == 0
     for t in frames:
-        depth = gtm.decode_depth_png(out / "gt" / DAY / f"{t}.png")
+        depth = depth_png.decode_depth_png(out / "gt" / DAY / f"{t}.png")
         assert depth.shape == (960, 1280)
         expected = _wall_depth(_vehicle(np.array([t]), int(frames[1]))[0], wall_x)
         valid = depth > 0
@@ -388,7 +388,7 @@ def test_rasterise_keeps_the_nearest_point():
 
 def test_depth_png_quantisation():
     depth = np.array([[0.0, 1.0, 2.5, 255.99], [300.0, -1.0, np.nan, 1e-3]])
-    q = gtm.quantise_depth(depth)
+    q = depth_png.quantise_depth(depth)
     assert q.tolist() == [[0, 256, 640, 65533], [0, 0, 0, 0]]
 
 
@@ -431,23 +431,41 @@ def _processed_depth(depth: np.ndarray, crop, size) -> np.ndarray:
     return cv2.remap(depth, uu, vv, cv2.INTER_NEAREST)
 
 
-def test_gt_matches_the_synthetic_depth(extracted):
-    root, out, summary = extracted
+def _gt_agreement(root: Path, out: Path) -> dict:
     df, _ = manifest.read_frames(out / ex.FRAMES_FILE)
     report = {}
     for cond, rows in df[df.split == "test"].groupby("condition"):
         rel, cov = [], []
         for _, r in rows.iterrows():
-            gt = gtm.decode_depth_png(out / r.gt_depth)
-            syn = np.load(root / r.sequence / "synthetic_gt" / "depth" / f"{r.frame_id}.npy")
+            gt = depth_png.decode_depth_png(out / r.gt_depth)
+            syn = depth_png.decode_depth_png(root / r.sequence / "synthetic_gt" / "depth" / f"{r.frame_id}.png")
             ok = (gt > 0) & (syn > 0)
             rel.append(np.abs(gt[ok] - syn[ok]) / syn[ok])
             cov.append((gt > 0).mean())
         rel = np.concatenate(rel)
         report[cond] = {"median_rel": float(np.median(rel)), "coverage": float(np.mean(cov))}
-        assert np.median(rel) < 0.02, report
-        assert np.mean(cov) > 0.01, report
+    return report
+
+
+def test_gt_matches_the_synthetic_depth(extracted):
+    root, out, summary = extracted
+    report = _gt_agreement(root, out)
+    assert set(report) == {"day-clear", "night"}
+    for r in report.values():
+        assert r["median_rel"] < 0.02 and r["coverage"] > 0.01, report
     print("GT vs synthetic:", report)
+
+
+def test_gt_from_visual_odometry_matches_the_synthetic_depth(tiny_tree, tmp_path):
+    """vo.csv covers the whole lms_front span (as real VO does), so the +-4 s window can be built from VO."""
+    root = tiny_tree / "robotcar"
+    out = tmp_path / "robotcar"
+    cfg = RobotCarExtractConfig(gt_pose_source="vo", motion_source="vo")
+    summary = ex.run_extract(cfg, root, "M", out, workers=1, progress=False)
+    assert summary["counts"]["test"]["night"]["targets"] > 0
+    report = _gt_agreement(root, out)
+    for r in report.values():
+        assert r["median_rel"] < 0.02 and r["coverage"] > 0.01, report
 
 
 def _warp_mae(root: Path, out: Path, df, crop, cond: str) -> float:
@@ -459,7 +477,7 @@ def _warp_mae(root: Path, out: Path, df, crop, cond: str) -> float:
         for nid in (r.prev_id, r.next_id):
             n = ids.loc[nid]
             src = cv2.imread(str(out / n.image))[..., ::-1].astype(np.float32) / 255
-            d = np.load(root / r.sequence / "synthetic_gt" / "depth" / f"{r.frame_id}.npy")
+            d = depth_png.decode_depth_png(root / r.sequence / "synthetic_gt" / "depth" / f"{r.frame_id}.png")
             d = _processed_depth(d, crop, (int(r.width), int(r.height)))
             t_st = se3_inverse(manifest.pose_matrix(n.T_world_cam)) @ manifest.pose_matrix(r.T_world_cam)
             warped, valid = inverse_warp(src, d, k, k, t_st)
@@ -609,7 +627,7 @@ def test_rnw_test_list_and_released_npy_gt(tiny_tree, tmp_path):
     assert str(picked[1]) not in set(df[df.split == "train"]["frame_id"])  # tested frames never train
     assert summary["counts"]["train"]["day-clear"] == {"targets": 2 + 0, "neighbours": 2}  # runs 0-3 and 5
     for _, r in test.iterrows():
-        assert np.all(gtm.decode_depth_png(out / r.gt_depth) == 7.25)
+        assert np.all(depth_png.decode_depth_png(out / r.gt_depth) == 7.25)
     assert meta["gt"]["sources"][DAY] == "released"
     assert str(listed) in meta["external_fingerprints"]
 
@@ -639,7 +657,7 @@ def test_adds_test_list_with_mapping_and_png_gt(tiny_tree, tmp_path):
     df, _ = manifest.read_frames(out / ex.FRAMES_FILE)
     test = df[df.split == "test"]
     assert sorted(test["timestamp_us"]) == sorted([t_a, t_b])
-    assert all(np.all(gtm.decode_depth_png(out / p) == 10.0) for p in test["gt_depth"])
+    assert all(np.all(depth_png.decode_depth_png(out / p) == 10.0) for p in test["gt_depth"])
 
 
 def test_fingerprint_follows_the_raw_tree(tiny_tree, tmp_path):

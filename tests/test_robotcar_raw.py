@@ -10,6 +10,7 @@ import pytest
 from pipeline.data.robotcar import raw
 from pipeline.data.robotcar.raw import RobotCarFormatError
 from pipeline.geometry import rotations
+from pipeline.geometry.geodesy import utm_to_wgs84
 from pipeline.geometry.transforms import (
     matrix_to_quat_wxyz,
     quat_wxyz_to_matrix,
@@ -334,6 +335,7 @@ def test_vo_write_read_chain_reproduces_poses(tmp_path):
 
 def test_ins_write_read_reproduces_poses(tmp_path):
     poses = random_trajectory(40, seed=2)
+    poses[:, :2, 3] += (5_735_800.0, 620_100.0)  # UTM 30U northing/easting in Oxford
     t = 1418132416737115 + 20000 * np.arange(40, dtype=np.int64)  # 50 Hz
     vel = np.random.default_rng(9).normal(0, 5, (40, 3))
     path = w.write_ins(tmp_path / "gps" / "ins.csv", t, poses, vel)
@@ -346,8 +348,11 @@ def test_ins_write_read_reproduces_poses(tmp_path):
     assert np.abs(ins.poses - poses).max() < 1e-12
     np.testing.assert_array_equal(ins.velocities_ned, vel)
     assert set(ins.status) == {"INS_SOLUTION_GOOD"} and set(ins.utm_zone) == {"30U"}
-    lat, lon, _ = ins.latitude_longitude_altitude.T
-    assert np.all(np.abs(lat - 51.75) < 0.1) and np.all(np.abs(lon + 1.26) < 0.1)  # Oxford
+    lat, lon, alt = ins.latitude_longitude_altitude.T
+    assert np.all(np.abs(lat - 51.76) < 0.01) and np.all(np.abs(lon + 1.26) < 0.01)  # Oxford
+    lat_ref, lon_ref = utm_to_wgs84(poses[:, 0, 3], poses[:, 1, 3], 30)  # WGS84 of northing/easting
+    assert np.abs(lat - lat_ref).max() < 1e-9 and np.abs(lon - lon_ref).max() < 1e-9
+    np.testing.assert_allclose(alt, -poses[:, 2, 3], atol=1e-9)
 
 
 def test_pose_csv_readers_reject_malformed_rows(tmp_path):

@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_params
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.robotcar import raw as rc_raw
 from pipeline.geometry.camera import project, transform
+from pipeline.geometry.geodesy import utm_to_wgs84
 from pipeline.geometry.transforms import se3_inverse
 from pipeline.synthetic import checks
 from pipeline.synthetic.generate import generate
@@ -41,7 +43,7 @@ def test_robotcar_layout_and_counts(tiny_tree, tiny_summary):
         assert pngs == sorted(ts[:, 0].tolist())
         raw = cv2.imread(str(rc / run / "stereo" / "left" / f"{pngs[0]}.png"), cv2.IMREAD_UNCHANGED)
         assert raw.shape == (960, 1280) and raw.dtype == np.uint8
-        depth = np.load(rc / run / "synthetic_gt" / "depth" / f"{pngs[0]}.npy")
+        depth = decode_depth_png(rc / run / "synthetic_gt" / "depth" / f"{pngs[0]}.png")
         assert depth.shape == (960, 1280) and depth.dtype == np.float32
         assert (depth == 0).any() and (depth[depth > 0] < 170).all()  # sky is 0, the rest is metric
         lms = rc_raw.read_timestamps(rc / run / "lms_front.timestamps")
@@ -50,7 +52,18 @@ def test_robotcar_layout_and_counts(tiny_tree, tiny_summary):
         ins = rc_raw.read_ins(rc / run / "gps" / "ins.csv")
         assert ins.timestamps[0] < lms[0, 0] and ins.timestamps[-1] > lms[-1, 0]  # poses bracket scans
         vo = rc_raw.read_vo(rc / run / "vo" / "vo.csv")
-        assert len(vo.source_timestamps) == len(ts) - 1
+        vo_times = np.concatenate([vo.destination_timestamps[:1], vo.source_timestamps])
+        # Real VO covers the whole run: it brackets every laser scan, and its rows are stereo frame times.
+        assert vo_times[0] < lms[0, 0] and vo_times[-1] > lms[-1, 0]
+        assert vo_times[0] >= ins.timestamps[0] and vo_times[-1] <= ins.timestamps[-1]
+        assert np.isin(ts[:, 0], vo_times).all()
+        assert np.all(np.diff(vo_times) == pytest.approx(1e6 / prof.camera_hz, abs=1))
+        # latitude/longitude are the WGS84 coordinates of northing/easting (UTM 30U, Oxford)
+        table = np.genfromtxt(rc / run / "gps" / "ins.csv", delimiter=",", skip_header=1, usecols=(2, 3, 4, 5, 6, 7))
+        lat, lon = utm_to_wgs84(table[:, 3], table[:, 4], 30)
+        assert np.abs(table[:, 0] - lat).max() < 1e-6 and np.abs(table[:, 1] - lon).max() < 1e-6
+        assert np.all((51.7 < table[:, 0]) & (table[:, 0] < 51.8) & (-1.3 < table[:, 1]) & (table[:, 1] < -1.2))
+        assert table[:, 2] == pytest.approx(-table[:, 5])  # altitude = -down
     model = rc_raw.read_camera_model(rc / "models")
     assert model.fx == pytest.approx(983.044006)
     assert (rc / "models" / "stereo_wide_left_distortion_lut.bin").stat().st_size == 19_660_800
@@ -83,8 +96,8 @@ def test_paired_test_chunks_share_poses_and_depth_but_not_training_chunks(tiny_t
     for a, b in zip(d6, n6):
         assert np.array_equal(day[a], night[b])
         assert np.array_equal(
-            np.load(rc / DAY / "synthetic_gt" / "depth" / f"{a}.npy"),
-            np.load(rc / NIGHT / "synthetic_gt" / "depth" / f"{b}.npy"),
+            decode_depth_png(rc / DAY / "synthetic_gt" / "depth" / f"{a}.png"),
+            decode_depth_png(rc / NIGHT / "synthetic_gt" / "depth" / f"{b}.png"),
         )
     train_d = np.stack([day[t][:3, 3] for t in tsd[tsd[:, 1] < last, 0]])
     train_n = np.stack([night[t][:3, 3] for t in tsn[tsn[:, 1] < last, 0]])
@@ -150,8 +163,8 @@ def test_nuscenes_val_scenes_are_paired_across_conditions(tiny_tree):
     for a, b in zip(series[0], series[1]):
         assert ego[a["ego_pose_token"]]["translation"] == ego[b["ego_pose_token"]]["translation"]
         assert np.array_equal(
-            np.load(ns / "synthetic_gt" / "depth" / f"{a['token']}.npy"),
-            np.load(ns / "synthetic_gt" / "depth" / f"{b['token']}.npy"),
+            decode_depth_png(ns / "synthetic_gt" / "depth" / f"{a['token']}.png"),
+            decode_depth_png(ns / "synthetic_gt" / "depth" / f"{b['token']}.png"),
         )
 
 
@@ -195,7 +208,7 @@ def test_lms_front_scans_agree_with_the_depth_ground_truth(tiny_tree):
     pts = np.concatenate(pts)
     u, v, z = project(pts, model.K)
     ok = (z > 1) & (u >= 0) & (u <= 1279) & (v >= 0) & (v <= 959)
-    gt = np.load(run / "synthetic_gt" / "depth" / f"{t_img}.npy")[
+    gt = decode_depth_png(run / "synthetic_gt" / "depth" / f"{t_img}.png")[
         np.rint(v[ok]).astype(int), np.rint(u[ok]).astype(int)
     ]
     rel = np.abs(gt - z[ok])[gt > 0] / gt[gt > 0]
@@ -220,9 +233,9 @@ def test_other_seed_gives_another_world(tmp_path):
     ).synth
     a = generate(cfg, tmp_path / "a", "tiny", seed=1, workers=2, progress=False)
     assert a["seed"] == 1
-    da = np.load(next((tmp_path / "a" / "robotcar" / DAY / "synthetic_gt" / "depth").glob("*.npy")))
+    da = decode_depth_png(next((tmp_path / "a" / "robotcar" / DAY / "synthetic_gt" / "depth").glob("*.png")))
     generate(cfg, tmp_path / "b", "tiny", seed=2, workers=2, progress=False)
-    db = np.load(next((tmp_path / "b" / "robotcar" / DAY / "synthetic_gt" / "depth").glob("*.npy")))
+    db = decode_depth_png(next((tmp_path / "b" / "robotcar" / DAY / "synthetic_gt" / "depth").glob("*.png")))
     assert not np.array_equal(da, db)
 
 

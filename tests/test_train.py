@@ -200,7 +200,7 @@ def first_run(runner, tiny_robotcar, tmp_path_factory):
 def test_train_stage_writes_model_summary_and_checkpoint(first_run):
     import json
 
-    from pipeline.train.state import read_model
+    from pipeline.models.checkpoint import read_model
 
     model = read_model(first_run / "out" / "model.pt")
     assert model["dataset"] == "robotcar" and model["size"] == [96, 64] and model["steps"] == 6

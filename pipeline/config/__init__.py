@@ -10,11 +10,12 @@ schema of its own section only. This package imports nothing else of ours.
 
 from pipeline.config.evaluation import EvalConfig
 from pipeline.config.extract import CropSetting, ExtractConfig, NuScenesExtractConfig, RobotCarExtractConfig
-from pipeline.config.loader import ConfigError, apply_override, build, load_params, to_dict
+from pipeline.config.loader import apply_override, load_params
 from pipeline.config.loss import LossConfig
 from pipeline.config.model import ModelConfig, PoseConfig
 from pipeline.config.pairs import IDENTITY_VIEW, PairsConfig, PairsDatasetConfig
 from pipeline.config.params import Params
+from pipeline.config.schema import ConfigError, build, to_dict
 from pipeline.config.synth import (
     DriveConfig,
     NuScenesSynthConfig,

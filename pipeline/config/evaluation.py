@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from pipeline.config.loader import ConfigError
+from pipeline.config.schema import ConfigError
 
 #: the presets of ``pipeline.evaluation.protocols.PROTOCOLS`` (a test keeps the two lists equal)
 ProtocolName = Literal["robotcar_adds", "robotcar_rnw", "nuscenes_md4all"]

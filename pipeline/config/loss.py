@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from pipeline.config.loader import ConfigError
+from pipeline.config.schema import ConfigError
 
 
 @dataclass(frozen=True)

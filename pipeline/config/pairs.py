@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pipeline.config.loader import ConfigError
+from pipeline.config.schema import ConfigError
 
 IDENTITY_VIEW = "identity"
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
-from pipeline.config.loader import ConfigError
+from pipeline.config.schema import ConfigError
 
 
 @dataclass(frozen=True)

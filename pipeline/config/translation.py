@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
-from pipeline.config.loader import ConfigError
+from pipeline.config.schema import ConfigError
 
 #: the condition every GAN translates from (manifest ``condition`` vocabulary)
 SOURCE_CONDITION = "day-clear"

@@ -49,7 +49,7 @@ from pipeline.evaluation.metrics import (
 )
 from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
 from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
-from pipeline.train.device import resolve_device
+from pipeline.utils.device import resolve_device
 
 BASELINES = ("flat", "mean_depth")
 #: depth of the flat baseline before median scaling (any positive constant gives the same metrics)

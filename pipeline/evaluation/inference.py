@@ -1,6 +1,6 @@
 """Loading a depth model for evaluation and turning its output into depth at the GT resolution.
 
-Models: a PromptMono ``model.pt`` (``pipeline.train.state.read_model``: the DepthNet state dict and the
+Models: a PromptMono ``model.pt`` (``pipeline.models.checkpoint.read_model``: the DepthNet state dict and the
 params it was trained with) or an official Monodepth2 weights folder (``encoder.pth`` + ``depth.pth``,
 ``shared/reference/models.md`` §1.7; network size from the ``height``/``width`` entries of encoder.pth,
 disparity range Monodepth2's default 0.1-100 m).
@@ -30,9 +30,9 @@ from pipeline.models.checkpoint import (
     load_checkpoint,
     load_monodepth2_weights,
     load_state,
+    read_model,
 )
 from pipeline.models.depth_net import DepthNet
-from pipeline.train.state import read_model
 
 #: a key only ResNet-50 (bottleneck blocks) has in a Monodepth2 encoder.pth (models.md §1.7)
 RESNET50_MARKER_KEY = "encoder.layer1.0.conv3.weight"

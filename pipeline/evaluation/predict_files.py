@@ -14,7 +14,7 @@ resized with cv2 INTER_AREA to the network size of the model (``meta["size"]``),
 goes through ``disp_to_depth(min_depth, max_depth)`` of the model, and the scaled disparity is resized back to
 the frame's own size with cv2 bilinear (Monodepth2's ``disparity_bilinear``); depth is its inverse. Written
 (atomically): ``<name>_depth.png``, the disparity colour-mapped with magma (robust 5-95 % range of each frame,
-:func:`pipeline.train.previews.colourise`), and with ``save_npy`` ``<name>_depth.npy``, float32 depth (H, W).
+:func:`pipeline.utils.colour.colourise`), and with ``save_npy`` ``<name>_depth.npy``, float32 depth (H, W).
 
 ``relative`` depth is in the model's units: a self-supervised model with a learned pose is scale-ambiguous
 (evaluation median-scales it). ``metric`` writes the same numbers, but only for a model whose scale is
@@ -39,8 +39,8 @@ from tqdm import tqdm
 from pipeline.data.errors import DataError
 from pipeline.data.images import network_rgb
 from pipeline.evaluation.inference import predict_disparity
-from pipeline.train.previews import colourise
 from pipeline.utils.atomic import atomic_write_bytes
+from pipeline.utils.colour import colourise
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv")

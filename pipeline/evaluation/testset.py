@@ -23,10 +23,10 @@ from typing import Optional
 
 import numpy as np
 
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.errors import DataError
 from pipeline.data.manifest import read_frames
 from pipeline.data.nuscenes.groundtruth import load_sparse_depth, read_sparse_depth
-from pipeline.data.robotcar.groundtruth import decode_depth_png
 
 #: manifest condition -> metrics key, in table order (module docstring)
 CONDITION_KEYS: dict[str, dict[str, str]] = {

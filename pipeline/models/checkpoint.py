@@ -24,6 +24,9 @@ DEPTH_ENCODER_FILE = "encoder.pth"
 DEPTH_DECODER_FILE = "depth.pth"
 POSE_ENCODER_FILE = "pose_encoder.pth"
 POSE_DECODER_FILE = "pose.pth"
+#: the PromptMono model file written by training (pipeline.train.state) and read by evaluation/prediction
+MODEL_FORMAT = "promptmono-depth/1"
+MODEL_FILE = "model.pt"
 #: key prefix of the prompt module inside the depth decoder: absent from a Monodepth2 ``depth.pth``
 PROMPT_PREFIX = "prompt."
 #: how many offending keys an error message lists
@@ -157,3 +160,14 @@ def load_monodepth2_weights(folder: str | Path, depth_net: nn.Module, pose_net: 
         "use_stereo": extras.get("use_stereo"),
         "extra_entries": sorted(extras),
     }
+
+
+def read_model(path: str | Path) -> dict:
+    """A PromptMono ``model.pt`` (weights_only); CheckpointError when it is something else."""
+    state = load_checkpoint(Path(path))
+    if state.get("format") != MODEL_FORMAT:
+        raise CheckpointError(
+            f"{path}: not a PromptMono model file (format {state.get('format')!r}, expected {MODEL_FORMAT!r}); "
+            "for Monodepth2 weights pass the folder with encoder.pth/depth.pth"
+        )
+    return state

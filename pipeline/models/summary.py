@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from pipeline.config.loader import to_dict
 from pipeline.config.model import ModelConfig, PoseConfig
+from pipeline.config.schema import to_dict
 from pipeline.models.depth_net import DepthNet
 from pipeline.models.gcpa import count
 from pipeline.models.pose import PoseNet

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from pipeline.config import SynthConfig, build
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.robotcar import raw as rc_raw
 from pipeline.geometry.camera import inverse_warp
 from pipeline.geometry.transforms import quat_wxyz_to_matrix, se3_inverse
@@ -75,7 +76,7 @@ def robotcar_checks(root: Path, cfg: SynthConfig, profile: str, seed: int, pairs
             t0, t1 = int(ts[i]), int(ts[i + 1])
             img0 = rc_raw.load_stereo_image(rc / run.name / "stereo" / "left" / f"{t0}.png", map_x, map_y) / 255.0
             img1 = rc_raw.load_stereo_image(rc / run.name / "stereo" / "left" / f"{t1}.png", map_x, map_y) / 255.0
-            depth = np.load(rc / run.name / "synthetic_gt" / "depth" / f"{t0}.npy")
+            depth = decode_depth_png(rc / run.name / "synthetic_gt" / "depth" / f"{t0}.png")
             rows.append(
                 warp_error(img0.astype(np.float32), img1.astype(np.float32), depth, model.K, poses[t0], poses[t1])
             )
@@ -134,7 +135,7 @@ def nuscenes_warp_checks(root: Path, pairs: int) -> dict:
             s = sd[r["next"]]
             img0 = cv2.imread(str(ns / r["filename"]))[..., ::-1] / 255.0
             img1 = cv2.imread(str(ns / s["filename"]))[..., ::-1] / 255.0
-            depth = np.load(ns / nf.depth_filename(r["token"]))
+            depth = decode_depth_png(ns / nf.depth_filename(r["token"]))
             k = np.asarray(cs[r["calibrated_sensor_token"]]["camera_intrinsic"])
             out.append(
                 warp_error(

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.synthetic.nuscenes_format import (
     CAM_CHANNEL,
     DEFAULT_VERSION,
@@ -180,7 +181,7 @@ def projection_errors(nusc, sample: Mapping, dataroot: Path) -> tuple[np.ndarray
     points, depth_lidar, _ = nusc.explorer.map_pointcloud_to_image(
         pointsensor_token=sample["data"][LIDAR_CHANNEL], camera_token=cam_token, min_dist=MIN_DIST_M
     )
-    gt_map = np.load(dataroot / depth_filename(cam_token), mmap_mode="r")
+    gt_map = decode_depth_png(dataroot / depth_filename(cam_token))
     u = np.rint(points[0]).astype(np.int64)
     v = np.rint(points[1]).astype(np.int64)
     gt = np.asarray(gt_map[v, u], dtype=np.float64)

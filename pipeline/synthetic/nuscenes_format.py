@@ -14,8 +14,9 @@ What gets written under ``root`` (B1):
   lidar sweeps**, so the LIDAR_TOP ``prev``/``next`` chain runs through keyframes only (0.5 s apart), and
   ``LidarPointCloud.from_file_multisweep`` would step from keyframe to keyframe.
 * ``maps/<token>.png``: one small uint8 semantic-prior mask per location (B2, C2.2).
-* ``synthetic_gt/depth/<CAM_FRONT sample_data token>.npy``: float32 900x1600 z-depth in metres for
-  every CAM_FRONT image, 0 = invalid. ``depth[v, u]`` is the depth seen through the pixel *centre*
+* ``synthetic_gt/depth/<CAM_FRONT sample_data token>.png``: 900x1600 z-depth in metres for every
+  CAM_FRONT image as a 16-bit PNG holding ``round(depth * 256)``, 0 = invalid
+  (:mod:`pipeline.data.depth_png`). ``depth[v, u]`` is the depth seen through the pixel *centre*
   ``(u, v)``; integer coordinates are pixel centres, the convention of ``u = fx x/z + cx`` that the
   devkit applies with ``camera_intrinsic`` (B5).
 * ``synthetic_gt/scenes.json``: per scene name, token, split, condition, counts and the orchestrator's
@@ -26,7 +27,7 @@ What gets written under ``root`` (B1):
 
 Determinism: tokens are md5 digests of stable strings, every table is sorted by (scene name, channel,
 timestamp) whatever order the frames were written in, JSON floats are ``repr`` floats, and the
-encoders (cv2 JPEG/PNG, ``np.save``) are deterministic, so a rerun is byte-identical. Every file is
+encoders (cv2 JPEG/PNG) are deterministic, so a rerun is byte-identical. Every file is
 written to a temporary name and moved into place with ``os.replace``.
 
 Frames (B3, C2.4): ego x forward, y left, z up; CAM_FRONT x right, y down, z forward; LIDAR_TOP
@@ -37,7 +38,6 @@ Quaternions are ``[w, x, y, z]`` with ``w >= 0``.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import re
@@ -49,7 +49,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from pipeline.data.depth_png import DENSE_DEPTH_PNG_PARAMS, encode_depth_png
 from pipeline.geometry.transforms import matrix_to_quat_wxyz, rot_z
+from pipeline.utils.atomic import atomic_write_bytes
 
 # --------------------------------------------------------------------------------------------------
 # Constants
@@ -318,7 +320,7 @@ def lidar_filename(log_name: str, timestamp_us: int) -> str:
 
 def depth_filename(camera_token: str) -> str:
     """Ground-truth depth of one CAM_FRONT sample_data, relative to the dataroot."""
-    return f"{DEPTH_DIR}/{camera_token}.npy"
+    return f"{DEPTH_DIR}/{camera_token}.png"
 
 
 def map_filename(map_token: str) -> str:
@@ -357,13 +359,6 @@ def encode_png(mask: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-def encode_npy(array: np.ndarray) -> bytes:
-    """``np.save`` bytes (no pickle)."""
-    buf = io.BytesIO()
-    np.save(buf, array, allow_pickle=False)
-    return buf.getvalue()
-
-
 def encode_pcd_bin(points: np.ndarray) -> bytes:
     """Headerless little-endian float32 x5, point after point (B4)."""
     return np.ascontiguousarray(points, dtype="<f4").tobytes()
@@ -373,15 +368,6 @@ def dumps_json(obj: Any) -> bytes:
     """Deterministic JSON: field order as built, ``repr`` floats, no NaN, ``indent=0`` (one field per
     line, no indentation, like the real tables), trailing newline."""
     return (json.dumps(obj, indent=0, ensure_ascii=True, allow_nan=False) + "\n").encode("ascii")
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file next to ``path`` and ``os.replace`` it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
 
 
 def default_map_mask() -> np.ndarray:
@@ -637,7 +623,7 @@ class NuScenesWriter:
         token = state.plan.camera_token(ts)
         name = camera_filename(state.spec.log_name, ts, state.plan.is_camera_keyframe(ts))
         atomic_write_bytes(self.root / name, encode_jpeg(image))
-        atomic_write_bytes(self.root / depth_filename(token), encode_npy(depth))
+        atomic_write_bytes(self.root / depth_filename(token), encode_depth_png(depth, DENSE_DEPTH_PNG_PARAMS))
         state.camera_poses[ts] = pose
         return token
 

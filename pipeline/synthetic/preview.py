@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.robotcar import raw as rc_raw
 from pipeline.synthetic import nuscenes_format as nf
 
@@ -58,7 +59,7 @@ def _nuscenes_cells(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         cams.sort(key=lambda r: r["timestamp"])
         row = cams[len(cams) // 2]
         img = cv2.imread(str(ns / row["filename"]), cv2.IMREAD_COLOR)
-        depth = np.load(ns / nf.depth_filename(row["token"]))
+        depth = decode_depth_png(ns / nf.depth_filename(row["token"]))
         cells[cond] = (_label(_fit(img), f"nuScenes {name} {cond}"), _fit(colour_depth(depth)))
     return cells
 
@@ -74,7 +75,7 @@ def _robotcar_cells(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         ts = rc_raw.read_timestamps(rc / run / "stereo.timestamps")
         t = int(ts[ts[:, 1] == ts[:, 1].max()][0, 0])
         rgb = rc_raw.load_stereo_image(rc / run / "stereo" / "left" / f"{t}.png", map_x, map_y)
-        depth = np.load(rc / run / "synthetic_gt" / "depth" / f"{t}.npy")
+        depth = decode_depth_png(rc / run / "synthetic_gt" / "depth" / f"{t}.png")
         cells[info["condition"]] = (_label(_fit(rgb[..., ::-1]), f"RobotCar {run}"), _fit(colour_depth(depth)))
     return cells
 

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from pipeline.data.robotcar.raw import INS_HEADER, LMS_DTYPE, LUT_DTYPE, MIN_CHUNK, VO_HEADER
+from pipeline.geometry.geodesy import utm_to_wgs84
 from pipeline.geometry.transforms import se3_inverse, xyzrpy_from_se3
 
 PathLike = str | os.PathLike
@@ -61,16 +62,12 @@ LMS151_RATE_HZ = 50.0
 #: PNG compression level for the stereo frames (any fixed value gives deterministic bytes; 3 is fast).
 PNG_COMPRESSION_LEVEL = 3
 
-#: ins.csv filler values (A8). The SDK reads only northing/easting/down and roll/pitch/yaw; the rest are
-#: plausible for Oxford: a reference latitude/longitude/altitude near the city centre (UTM zone 30U), from
-#: which lat/lon/alt of each row are offset by a local flat-earth approximation of the pose's N/E/D.
+#: ins.csv columns the SDK does not read (A8): the status string, the UTM zone of northing/easting (Oxford
+#: lies in zone 30U) and latitude/longitude/altitude, which are the WGS84 coordinates of each row's
+#: northing/easting (UTM zone 30, northern hemisphere) and minus its down (NED down from sea level).
 INS_STATUS_GOOD = "INS_SOLUTION_GOOD"
 OXFORD_UTM_ZONE = "30U"
-OXFORD_LATITUDE_DEG = 51.7520
-OXFORD_LONGITUDE_DEG = -1.2577
-OXFORD_ALTITUDE_M = 60.0
-#: Mean Earth radius (m), used only for the informational lat/lon columns.
-EARTH_RADIUS_M = 6_371_000.0
+OXFORD_UTM_ZONE_NUMBER = 30
 
 #: Newton iterations for inverting the radial polynomial, and the residual (normalised units) accepted.
 _NEWTON_ITERATIONS = 30
@@ -357,25 +354,24 @@ def write_ins(path: PathLike, timestamps: np.ndarray, T_ned_ins: np.ndarray, vel
     Row k: ``timestamp, INS_SOLUTION_GOOD, latitude, longitude, altitude, northing, easting, down, 30U,
     velocity_north, velocity_east, velocity_down, roll, pitch, yaw`` where northing/easting/down and
     roll/pitch/yaw are those of ``T_ned_ins[k]`` (the INS frame in local NED, R = Rz Ry Rx) and
-    ``velocities[k]`` is (north, east, down) m/s. Latitude/longitude/altitude are an Oxford reference point
-    offset by the pose (flat-earth approximation; informational only, the SDK does not read them).
+    ``velocities[k]`` is (north, east, down) m/s. Latitude/longitude are the WGS84 coordinates of
+    northing/easting in UTM zone 30N, altitude is ``-down`` (informational: the SDK does not read them).
     """
     t = _check_timestamps(timestamps)
     poses = _check_pose_stack(T_ned_ins, t.size, "T_ned_ins")
     vel = np.asarray(velocities, dtype=np.float64)
     if vel.shape != (t.size, 3):
         raise ValueError(f"expected velocities of shape ({t.size}, 3), got {vel.shape}")
-    deg_per_m_north = np.rad2deg(1.0 / EARTH_RADIUS_M)
-    deg_per_m_east = deg_per_m_north / np.cos(np.deg2rad(OXFORD_LATITUDE_DEG))
+    latitude, longitude = utm_to_wgs84(poses[:, 0, 3], poses[:, 1, 3], OXFORD_UTM_ZONE_NUMBER)
     lines = [",".join(INS_HEADER)]
     for k in range(t.size):
         n, e, d, roll, pitch, yaw = xyzrpy_from_se3(poses[k])
         fields = [
             str(int(t[k])),
             INS_STATUS_GOOD,
-            _fmt(OXFORD_LATITUDE_DEG + n * deg_per_m_north),
-            _fmt(OXFORD_LONGITUDE_DEG + e * deg_per_m_east),
-            _fmt(OXFORD_ALTITUDE_M - d),
+            _fmt(latitude[k]),
+            _fmt(longitude[k]),
+            _fmt(-d),
             _fmt(n),
             _fmt(e),
             _fmt(d),

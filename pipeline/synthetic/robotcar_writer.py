@@ -9,7 +9,8 @@ Layout written under ``<out>/robotcar/`` (formats.md Part A):
 ``<run>/stereo/left/<t>.png`` (8-bit GBRG mosaics, distorted), ``<run>/stereo.timestamps``,
 ``<run>/lms_front/<t>.bin``, ``<run>/lms_front.timestamps``, ``<run>/gps/ins.csv``, ``<run>/vo/vo.csv``,
 ``models/stereo_wide_left.txt`` + LUT, ``extrinsics/{stereo,lms_front,ins}.txt``; ground truth beside
-it: ``<run>/synthetic_gt/depth/<t>.npy`` (undistorted 1280x960) and ``<run>/synthetic_gt/poses.csv``.
+it: ``<run>/synthetic_gt/depth/<t>.png`` (undistorted 1280x960, 16-bit PNG of ``round(depth * 256)``, 0 = sky;
+:mod:`pipeline.data.depth_png`) and ``<run>/synthetic_gt/poses.csv``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.config import SynthConfig, SynthProfile
+from pipeline.data.depth_png import DENSE_DEPTH_PNG_PARAMS, encode_depth_png
 from pipeline.geometry.transforms import se3_from_xyzrpy
 from pipeline.synthetic import robotcar_format as rf
 from pipeline.synthetic.render import cast_lidar_timed, render_view
@@ -73,6 +75,7 @@ class RunPlan:
     frame_chunk: np.ndarray
     lidar_us: np.ndarray
     ins_us: np.ndarray
+    vo_us: np.ndarray  # stereo VO times: the camera clock over the whole INS span (as real VO covers the run)
 
     def tau(self, t_us) -> np.ndarray:
         return (np.asarray(t_us, dtype=np.int64) - self.t0_us) / 1e6
@@ -142,7 +145,15 @@ def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCa
             rc.ins_hz,
             offset_us=1_113,
         )
-        runs.append(RunPlan(name, RUN_CONDITIONS[key], spec, t0_us, frame_us, chunk, lidar_us, ins_us))
+        # VO runs at the camera clock (the frames' own timestamps included) over the INS span, so it
+        # brackets every lms_front scan as real VO does, not just the rendered frames.
+        k_vo = np.arange(
+            int(np.ceil(((ins_us[0] - t0_us) / 1e6 - tau_first) / frame_dt)),
+            int(np.floor(((ins_us[-1] - t0_us) / 1e6 - tau_first) / frame_dt)) + 1,
+        )
+        vo_us = t0_us + np.round((tau_first + k_vo * frame_dt) * 1e6).astype(np.int64)
+        vo_us = vo_us[(vo_us >= ins_us[0]) & (vo_us <= ins_us[-1])]
+        runs.append(RunPlan(name, RUN_CONDITIONS[key], spec, t0_us, frame_us, chunk, lidar_us, ins_us, vo_us))
     return RobotCarPlan(world, tuple(runs), cfg.drive.camera_height_m, profile, seed)
 
 
@@ -226,9 +237,9 @@ def write_frame(
     t_us = int(run.frame_us[frame_index])
     _, depth, raw = render_frame(plan, run, t_us, maps)
     rf.write_stereo_png(out / run.name / "stereo" / "left" / f"{t_us}.png", raw)
-    gt = out / run.name / "synthetic_gt" / "depth" / f"{t_us}.npy"
+    gt = out / run.name / "synthetic_gt" / "depth" / f"{t_us}.png"
     gt.parent.mkdir(parents=True, exist_ok=True)
-    np.save(gt, depth.astype(np.float32))
+    gt.write_bytes(encode_depth_png(depth, DENSE_DEPTH_PNG_PARAMS))
 
 
 def write_lidar(out: Path, plan: RobotCarPlan, run_index: int, scans_per_batch: int = 50) -> int:
@@ -276,8 +287,8 @@ def write_run_metadata(out: Path, plan: RobotCarPlan, run_index: int) -> None:
     pos = t_ned_ins[:, :3, 3]
     vel = np.gradient(pos, run.ins_us / 1e6, axis=0)
     rf.write_ins(folder / "gps" / "ins.csv", run.ins_us, t_ned_ins, vel)
+    rf.write_vo(folder / "vo" / "vo.csv", run.vo_us, np.stack([vehicle_pose(plan, run, int(t)) for t in run.vo_us]))
     vehicle = np.stack([vehicle_pose(plan, run, int(t)) for t in run.frame_us])
-    rf.write_vo(folder / "vo" / "vo.csv", run.frame_us, vehicle)
     cams = vehicle @ rf.G_CAMERA_IMAGE_STEREO
     lines = ["timestamp," + ",".join(f"m{r}{c}" for r in range(4) for c in range(4))]
     lines += [f"{int(t)}," + ",".join(repr(float(v)) for v in m.ravel()) for t, m in zip(run.frame_us, cams)]

@@ -27,19 +27,16 @@ from torch.utils.data import DataLoader
 from pipeline.config import Params, to_dict
 from pipeline.data.manifest import read_frames
 from pipeline.data.pairs import read_pairs
-from pipeline.models.checkpoint import load_monodepth2_weights, load_state
+from pipeline.models.checkpoint import MODEL_FILE, MODEL_FORMAT, load_monodepth2_weights, load_state
 from pipeline.models.depth_net import DepthNet
 from pipeline.models.pose import PoseNet
 from pipeline.train import distributed
 from pipeline.train.dataset import TrainDataset
-from pipeline.train.device import resolve_device
 from pipeline.train.previews import preview
 from pipeline.train.sampler import batches_per_epoch, epoch_batches
 from pipeline.train.samples import TrainDataError, training_table
 from pipeline.train.state import (
     CHECKPOINT_FILE,
-    MODEL_FILE,
-    MODEL_FORMAT,
     read_checkpoint,
     rng_state,
     save_atomic,
@@ -47,6 +44,7 @@ from pipeline.train.state import (
 )
 from pipeline.train.step import training_losses
 from pipeline.utils.atomic import atomic_write_text
+from pipeline.utils.device import resolve_device
 from pipeline.utils.hashing import stable_seed, stable_token
 
 LIVE_DIR = "dvclive"

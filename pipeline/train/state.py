@@ -7,7 +7,7 @@ reads them with ``torch.load(weights_only=True)`` (a checkpoint is untrusted inp
   completed steps, the loss history and the run fingerprint (params + data). A run resumes from it
   only when the fingerprint matches, so a checkpoint of other params never leaks into a run.
 - ``<out>/model.pt``: ``{"format", "depth", "pose", "params", "dataset", "size", ...}`` — what
-  evaluation, prediction and export load.
+  evaluation, prediction and export load (:func:`pipeline.models.checkpoint.read_model`).
 """
 
 from __future__ import annotations
@@ -23,9 +23,7 @@ import torch
 from pipeline.models.checkpoint import CheckpointError, load_checkpoint
 from pipeline.utils.atomic import atomic_write_bytes
 
-MODEL_FORMAT = "promptmono-depth/1"
 CHECKPOINT_FILE = "last.pt"
-MODEL_FILE = "model.pt"
 
 
 def save_atomic(obj: Any, path: Path) -> None:
@@ -63,13 +61,4 @@ def read_checkpoint(path: Path, fingerprint: str) -> dict | None:
     for key in ("depth", "optimizer", "scheduler", "step"):
         if key not in state:
             raise CheckpointError(f"{path}: not a PromptMono training checkpoint (no {key!r}); delete it to restart")
-    return state
-
-
-def read_model(path: str | Path) -> dict:
-    """A PromptMono ``model.pt`` (weights_only); CheckpointError when it is something else."""
-    state = load_checkpoint(Path(path))
-    if state.get("format") != MODEL_FORMAT:
-        raise CheckpointError(f"{path}: not a PromptMono model file (format {state.get('format')!r}, expected "
-                              f"{MODEL_FORMAT!r}); for Monodepth2 weights pass the folder with encoder.pth/depth.pth")
     return state

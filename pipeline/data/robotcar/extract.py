@@ -48,7 +48,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from pipeline.config import ConfigError, CropSetting, RobotCarExtractConfig, to_dict
-from pipeline.data import manifest
+from pipeline.data import depth_png, manifest
 from pipeline.data.errors import DataError
 from pipeline.data.robotcar import groundtruth as gtm
 from pipeline.data.robotcar import raw, splits
@@ -225,8 +225,8 @@ def _run_task(task: tuple) -> tuple:
 
 def _write_gt(depth: np.ndarray, dst: Path, n_points: int) -> dict:
     """Write the GT PNG; return its statistics (points accumulated, -1 if released; valid fractions)."""
-    values = gtm.quantise_depth(depth)
-    dst.write_bytes(gtm.encode_quantised_png(values))
+    values = depth_png.quantise_depth(depth)
+    dst.write_bytes(depth_png.encode_quantised_png(values))
     x0, y0, w, h = _STATE["crop"]
     stored = values > 0
     return {

@@ -1,6 +1,7 @@
 """RobotCar test ground-truth depth: read a released set, or build it from ``lms_front`` (datasets.md §1.4).
 
-**Stored format** (all GT written by the extractor, whatever its source): a 16-bit PNG per test frame,
+**Stored format** (all GT written by the extractor, whatever its source): a 16-bit PNG per test frame
+(:mod:`pipeline.data.depth_png`),
 ``value = round(depth_m * 256)``, ``0`` = no depth, at the full **undistorted 1280x960** resolution (the
 ADDS convention, datasets.md §1.4; protocols crop at evaluation time, §1.7). One step is 1/256 m = 3.9 mm
 (a rounding error of at most 2 mm, 0.1 % at 2 m and less beyond), and the largest depth is 65535/256 =
@@ -37,68 +38,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
+from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.errors import DataError
 from pipeline.data.robotcar import raw
 from pipeline.data.robotcar.intrinsics import UNDISTORTED_HEIGHT, UNDISTORTED_WIDTH
 from pipeline.geometry.transforms import se3_inverse
 
-#: 16-bit PNG depth: value = round(depth * 256) (ADDS, datasets.md §1.4); 0 = invalid.
-DEPTH_PNG_SCALE = 256.0
-DEPTH_PNG_MAX_VALUE = np.iinfo(np.uint16).max
 #: Points at or closer than this (m, camera z) are dropped (module docstring, step 4).
 GT_MIN_DEPTH_M = 0.1
 #: Rounding to the nearest pixel centre (centres at integers): index = floor(u + 0.5).
 NEAREST_CENTRE_OFFSET = 0.5
-#: PNG parameters of the GT files: OpenCV's speed-tuned default (level 1, RLE, SUB filter), 2x faster
-#: than an explicit level 1 on these mostly-empty maps. Lossless; fixed, so the bytes are deterministic.
-GT_PNG_PARAMS: tuple[int, ...] = ()
 MICROSECONDS = 1_000_000
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Storage format
-# ---------------------------------------------------------------------------------------------------------
-
-
-def quantise_depth(depth: np.ndarray) -> np.ndarray:
-    """Float depth (m, <= 0 or non-finite = invalid) -> uint16 ``round(depth * 256)``; too far -> 0."""
-    d = np.asarray(depth, dtype=np.float64)
-    valid = np.isfinite(d) & (d > 0)
-    q = np.zeros(d.shape, dtype=np.float64)
-    q[valid] = np.floor(d[valid] * DEPTH_PNG_SCALE + NEAREST_CENTRE_OFFSET)
-    q[q > DEPTH_PNG_MAX_VALUE] = 0
-    return q.astype(np.uint16)
-
-
-def encode_depth_png(depth_m: np.ndarray) -> bytes:
-    """The stored GT file: 16-bit PNG of :func:`quantise_depth`."""
-    return encode_quantised_png(quantise_depth(depth_m))
-
-
-def encode_quantised_png(values: np.ndarray) -> bytes:
-    """16-bit PNG of already quantised depth (:func:`quantise_depth`)."""
-    if values.dtype != np.uint16 or values.ndim != 2:
-        raise ValueError(f"expected a 2-D uint16 depth image, got {values.dtype} {values.shape}")
-    ok, buf = cv2.imencode(".png", values, list(GT_PNG_PARAMS))
-    if not ok:  # pragma: no cover - cv2 failure
-        raise OSError("PNG encoding of a depth map failed")
-    return buf.tobytes()
-
-
-def decode_depth_png(path: str | Path) -> np.ndarray:
-    """Read a 16-bit depth PNG (ours or ADDS's) -> float32 metres, 0 = invalid."""
-    p = Path(path)
-    data = np.fromfile(p, dtype=np.uint8) if p.is_file() else None
-    if data is None:
-        raise DataError(f"{p}: expected a 16-bit depth PNG, got no such file")
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if img is None or img.dtype != np.uint16 or img.ndim != 2:
-        what = "an undecodable file" if img is None else f"dtype {img.dtype} shape {img.shape}"
-        raise DataError(f"{p}: expected a single-channel 16-bit depth PNG (depth * 256), got {what}")
-    return (img.astype(np.float32) / np.float32(DEPTH_PNG_SCALE)).astype(np.float32)
 
 
 # ---------------------------------------------------------------------------------------------------------
