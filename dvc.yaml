@@ -13,6 +13,7 @@ stages:
       - pipeline/geometry/geodesy.py
       - pipeline/data/robotcar/raw.py
       - pipeline/data/depth_png.py
+      - pipeline/data/nuscenes/conditions.py
       - pipeline/data/errors.py
       - pipeline/utils
       - pipeline/config/schema.py
@@ -44,6 +45,7 @@ stages:
       - pipeline/geometry/camera.py
       - pipeline/data/robotcar/raw.py
       - pipeline/data/depth_png.py
+      - pipeline/data/nuscenes/conditions.py
       - pipeline/data/errors.py
     metrics:
       - metrics/synthetic.json:
@@ -51,7 +53,7 @@ stages:
 
   extract_robotcar:
     desc: RobotCar stereo/left -> processed frames, train triplets, test GT from lms_front (issue 3).
-    cmd: python -m stages extract robotcar --out data/interim/robotcar
+    cmd: python -m stages extract robotcar --out data/interim/robotcar --metrics metrics/extract/robotcar.json
     deps:
       - ${extract.robotcar.root}
       - pipeline/data/robotcar
@@ -86,13 +88,17 @@ stages:
       - extract.robotcar.gt_pose_source
     outs:
       - data/interim/robotcar
+    metrics:
+      - metrics/extract/robotcar.json:
+          cache: false
 
   extract_nuscenes:
     desc: nuScenes CAM_FRONT keyframes + neighbours, md4all subset, val LIDAR_TOP GT (issue 3).
-    cmd: python -m stages extract nuscenes --out data/interim/nuscenes
+    cmd: python -m stages extract nuscenes --out data/interim/nuscenes --metrics metrics/extract/nuscenes.json
     deps:
       - ${extract.nuscenes.root}
       - pipeline/data/nuscenes
+      - pipeline/data/images.py
       - pipeline/data/manifest.py
       - pipeline/data/errors.py
       - pipeline/geometry/__init__.py
@@ -112,6 +118,9 @@ stages:
       - extract.nuscenes.lidar_min_dist_m
     outs:
       - data/interim/nuscenes
+    metrics:
+      - metrics/extract/nuscenes.json:
+          cache: false
 
   gan_train:
     # One CycleGAN per entry of translation.targets (RobotCar: night; nuScenes: night, rain). Depends only
@@ -125,9 +134,11 @@ stages:
         - data/interim/${item.dataset}/frames.parquet
         - data/interim/${item.dataset}/images
         - pipeline/models/cyclegan.py
+        - pipeline/models/checkpoint.py
         - pipeline/translation/train.py
         - pipeline/translation/domains.py
         - pipeline/translation/images.py
+        - pipeline/data/images.py
         - pipeline/translation/pool.py
         - pipeline/translation/schedule.py
         - pipeline/translation/stats.py
@@ -135,7 +146,7 @@ stages:
         - pipeline/data/errors.py
         - pipeline/utils/atomic.py
         - pipeline/config/schema.py
-      - pipeline/config/loader.py
+        - pipeline/config/loader.py
         - pipeline/config/translation.py
         - stages/gan_train.py
       params:
@@ -160,15 +171,17 @@ stages:
         - data/interim/${item.dataset}/frames.parquet
         - data/interim/${item.dataset}/images
         - pipeline/models/cyclegan.py
+        - pipeline/models/checkpoint.py
         - pipeline/translation/translate.py
         - pipeline/translation/domains.py
         - pipeline/translation/images.py
+        - pipeline/data/images.py
         - pipeline/data/samples.py
         - pipeline/data/manifest.py
         - pipeline/data/errors.py
         - pipeline/utils/atomic.py
         - pipeline/config/schema.py
-      - pipeline/config/loader.py
+        - pipeline/config/loader.py
         - pipeline/config/translation.py
         - stages/gan_translate.py
       params:
@@ -185,7 +198,7 @@ stages:
     foreach: [robotcar, nuscenes]
     do:
       desc: Easy/hard pair manifest of ${item} (day images + their translations) for the depth trainer (issue 4).
-      cmd: python -m stages pairs --dataset ${item} --frames data/interim/${item} --translated data/translated/${item} --out data/pairs/${item}.parquet
+      cmd: python -m stages pairs --dataset ${item} --frames data/interim/${item} --translated data/translated/${item} --out data/pairs/${item}.parquet --metrics metrics/pairs/${item}.json
       deps:
         - data/interim/${item}/frames.parquet
         - data/interim/${item}/images
@@ -196,7 +209,7 @@ stages:
         - pipeline/data/errors.py
         - pipeline/utils/atomic.py
         - pipeline/config/schema.py
-      - pipeline/config/loader.py
+        - pipeline/config/loader.py
         - pipeline/config/pairs.py
         - pipeline/config/translation.py
         - stages/pairs.py
@@ -205,6 +218,9 @@ stages:
         - pairs.${item}
       outs:
         - data/pairs/${item}.parquet
+      metrics:
+        - metrics/pairs/${item}.json:
+            cache: false
 
   train:
     foreach: [robotcar, nuscenes]
@@ -235,7 +251,7 @@ stages:
         - pipeline/utils/device.py
         - pipeline/utils/colour.py
         - pipeline/config/schema.py
-      - pipeline/config/loader.py
+        - pipeline/config/loader.py
         - pipeline/config/model.py
         - pipeline/config/loss.py
         - pipeline/config/train.py
@@ -294,7 +310,7 @@ stages:
         - pipeline/data/nuscenes/groundtruth.py
         - pipeline/utils/atomic.py
         - pipeline/config/schema.py
-      - pipeline/config/loader.py
+        - pipeline/config/loader.py
         - pipeline/config/model.py
         - pipeline/config/evaluation.py
         - stages/evaluate.py

@@ -43,16 +43,16 @@ synth:
         scenes_per_condition: {train: 1, val: 1}
         keyframes_per_scene: 2
         lidar_azimuth_steps: 542
-    default:                # the demo: <= 3 min on 2 cores
-      render_scale: 0.4
+    default:                # the demo (make demo <= 7 min in all): ~1.5 min on 2 cores
+      render_scale: 0.3     # 384x288 rays for a 1280x960 frame (training runs at 192x96)
       robotcar:
         chunks: 6
-        frames_per_chunk: 30
-        lidar_margin_s: 5.0
+        frames_per_chunk: 20
+        lidar_margin_s: 4.5 # covers the +-4 s GT accumulation window
         stop_s: 0.8         # a short stop in chunk 2 (training) so static-frame filtering has work to do
       nuscenes:
         scenes_per_condition: {train: 2, val: 1}
-        keyframes_per_scene: 6
+        keyframes_per_scene: 4
         lidar_azimuth_steps: 1084
 
 extract:
@@ -126,17 +126,19 @@ translation:
       load_size: 286                  # resize target (square for resize_and_crop, width for scale_width_and_crop)
       crop_size: 256                  # random training crop (square; a multiple of 4)
       flip: true                      # random horizontal flips
-      sample_images: 2                # held-out day images in the per-epoch sample grid (dvclive)
-    demo:                             # the embedded demo: ~1 min per GAN on 2 CPU cores (issue 4 budget)
+      sample_images: 2                # held-out day images in the sample grid (dvclive)
+      sample_every: 1                 # epochs between sample grids (and the last epoch)
+    demo:                             # the embedded demo: ~25 s per GAN on 2 CPU cores (make demo <= 7 min)
       ngf: 16                         # 1/4 width ...
       n_blocks: 3                     # ... and 3 blocks: 272,515 generator parameters instead of 11.4 M
       ndf: 16                         # 1/4 width PatchGAN: 175,089 parameters instead of 2,764,737
-      lr: 0.0008                      # 4x the faithful LR: only 240 iterations (rain learns little at 2e-4)
+      lr: 0.0008                      # 4x the faithful LR: only 120 iterations (rain learns little at 2e-4)
       n_epochs: 6                     # 6 epochs at lr, then ...
       n_epochs_decay: 6               # ... 6 decaying: 12 short epochs ...
-      iterations_per_epoch: 20        # ... of 20 iterations = 240 crops per domain (faithful: 200 x max(|A|, |B|))
+      iterations_per_epoch: 10        # ... of 10 iterations = 120 crops per domain (faithful: 200 x max(|A|, |B|))
       preprocess: crop                # full-resolution crops: train at the scale we translate at
-      crop_size: 128                  # 1/4 of the faithful crop's pixels
+      crop_size: 96                   # 1/7 of the faithful crop's pixels
+      sample_every: 4                 # 3 sample grids instead of 12 (0.5 s each)
 
 pairs:
   # Easy/hard pair manifests (issue 4; paper §3.2.1): each sample's hard view is drawn from these views
@@ -230,11 +232,11 @@ train:
       checkpoint_every: 100
       log_every: 10
       preview_every: 200
-    demo:                             # make demo on 2 CPU cores
+    demo:                             # make demo on 2 CPU cores (<= 7 min in all): 40 steps, ~50 s per dataset
       size: {robotcar: [192, 96], nuscenes: [192, 96]}
-      epochs: 6
+      epochs: 5
       batch_size: 8
-      steps_per_epoch: 10
+      steps_per_epoch: 8
       lr: 0.0001
       lr_final: 0.00001
       final_epochs: 1

@@ -50,12 +50,17 @@ def fail(message: str) -> None:
 
 
 def write_metrics(path: Optional[Path], summary: dict) -> None:
-    """Write a stage's summary (timings, figures) as JSON when ``--metrics PATH`` was given."""
+    """Write a stage's summary (timings, figures) as JSON when ``--metrics PATH`` was given, with
+    ``stage_seconds``: the command's wall time so far (imports included; interpreter start-up and DVC's
+    own hashing and caching are not)."""
     if path is not None:
         import json
+        import time
 
         from pipeline.utils.atomic import atomic_write_text
+        from stages import STARTED
 
+        summary = dict(summary) | {"stage_seconds": round(time.perf_counter() - STARTED, 2)}
         atomic_write_text(path, json.dumps(summary, indent=2, sort_keys=True) + "\n")
 
 

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from pipeline.config import to_dict
-from stages.common import ParamsOption, SetOption, fail, load
+from stages.common import MetricsOption, ParamsOption, SetOption, fail, load, write_metrics
 
 app = typer.Typer(
     help="Extract train/test frames, intrinsics, poses and test ground truth from a raw dataset tree "
@@ -28,6 +28,12 @@ SkipOption = Annotated[
 def _result_params(cfg) -> dict:
     """The params that shape the output (not where the tree is mounted, not the worker count)."""
     return {k: v for k, v in to_dict(cfg).items() if k not in ("root", "workers")}
+
+
+def _metrics(summary: dict) -> dict:
+    """The DVC metrics of an extraction: counts per split x condition, skipped files and timing."""
+    keys = ("counts", "seconds", "frames_per_second", "workers")
+    return {k: summary[k] for k in keys if k in summary} | {"skipped_files": len(summary.get("skipped", []))}
 
 
 def _print_summary(summary: dict) -> None:
@@ -49,6 +55,7 @@ def robotcar(
     ] = None,
     workers: WorkersOption = None,
     skip_corrupt: SkipOption = False,
+    metrics: MetricsOption = None,
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:
@@ -77,6 +84,7 @@ def robotcar(
     except (DataError, ConfigError) as e:
         fail(str(e))
     typer.echo(format_summary(summary))
+    write_metrics(metrics, _metrics(summary))
 
 
 @app.command("nuscenes")
@@ -85,6 +93,7 @@ def nuscenes(
     root: RootOption = None,
     workers: WorkersOption = None,
     skip_corrupt: SkipOption = False,
+    metrics: MetricsOption = None,
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:
@@ -104,3 +113,4 @@ def nuscenes(
     except (DataError, ConfigError) as e:
         fail(str(e))
     _print_summary(summary)
+    write_metrics(metrics, _metrics(summary))

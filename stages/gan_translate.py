@@ -49,7 +49,7 @@ def translate(
     images are copied from `translation.precomputed_dir/DATASET/TARGET/` instead. Folder mode
     (--checkpoint --input --output): every image of a folder, at its own size."""
     from pipeline.data.errors import DataError
-    from pipeline.models.cyclegan import CheckpointError
+    from pipeline.models.checkpoint import CheckpointError
     from pipeline.translation import translate as tr
     from pipeline.translation.domains import condition_of
     from pipeline.translation.images import ImageError

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from stages.common import ParamsOption, SetOption, fail, load
+from stages.common import MetricsOption, ParamsOption, SetOption, fail, load, write_metrics
 
 
 def pairs(
@@ -18,6 +18,7 @@ def pairs(
         Path, typer.Option(help="Folder holding one `promptmono gan translate` output per condition (CONDITION/).")
     ],
     out: Annotated[Path, typer.Option(help="Pair manifest to write (parquet, atomically).")],
+    metrics: MetricsOption = None,
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:
@@ -38,3 +39,4 @@ def pairs(
         fail(str(e))
     write_pairs(out, table, meta)
     typer.echo(f"wrote {out}: {len(table)} samples, hard views {json.dumps(meta['hard_views'])}")
+    write_metrics(metrics, {"samples": len(table), "hard_views": meta["hard_views"]})

@@ -32,8 +32,35 @@ def show_metrics(
     depth: Annotated[
         bool, typer.Option("--depth", help="Only the depth tables of DIR/<dataset>.json (what `make demo` ends with).")
     ] = False,
+    timings: Annotated[
+        bool,
+        typer.Option(
+            "--timings",
+            help="Only the wall time of every stage in LOCK, read from the `stage_seconds` of its metric files "
+            "(interpreter start-up and DVC's own hashing/caching are not included).",
+        ),
+    ] = False,
+    lock: Annotated[Path, typer.Option(help="dvc.lock that names each stage's metric files (with --timings).")] = Path(
+        "dvc.lock"
+    ),
 ) -> None:
-    """Print every metrics/**/*.json as key/value lines, or with --depth the per-condition depth tables."""
+    """Print every metrics/**/*.json as key/value lines, or with --depth the per-condition depth tables, or
+    with --timings the stage wall-time table."""
+    if timings:
+        import yaml
+
+        from pipeline.evaluation.tables import stage_timings, timings_table
+
+        if not lock.is_file():
+            typer.secho(f"error: {lock}: no dvc.lock (run `dvc repro` first)", fg="red", err=True)
+            raise typer.Exit(1)
+
+        def read_json(path: str):
+            p = lock.parent / path
+            return json.loads(p.read_text()) if p.is_file() else None
+
+        typer.echo(timings_table(stage_timings(yaml.safe_load(lock.read_text()) or {}, read_json)))
+        return
     if depth:
         from pipeline.evaluation.tables import depth_table
 

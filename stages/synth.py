@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from stages.common import ParamsOption, SetOption, fail, load
+from stages.common import ParamsOption, SetOption, fail, load, write_metrics
 
 
 def synth(
@@ -57,13 +57,10 @@ def synth(
             f"{d['camera_frames']} CAM_FRONT images"
         )
     typer.echo("  seconds per task (one worker): " + json.dumps(timing["seconds_per_task_one_worker"]))
-    if timings is not None:
-        from pipeline.utils.atomic import atomic_write_text
-
-        atomic_write_text(timings, json.dumps(timing | {"profile": summary["profile"]}, indent=2) + "\n")
     if preview:
         path = write_preview(out)
         typer.echo(f"preview: {path}")
+    write_metrics(timings, timing | {"profile": summary["profile"]})
 
 
 def synth_check(
@@ -78,11 +75,10 @@ def synth_check(
     lidar-to-camera projection against the ground-truth depth. The world is rebuilt from the params
     recorded in ROOT/synthetic_summary.json (those that wrote the tree); --params is only validated."""
     from pipeline.synthetic.checks import run_checks
-    from pipeline.utils.atomic import atomic_write_text
 
     load(params, set_)
     if not (root / "robotcar").is_dir() or not (root / "nuscenes").is_dir():
         fail(f"{root}: expected robotcar/ and nuscenes/ written by `promptmono synth --out {root}`")
     report = run_checks(root, frames)
-    atomic_write_text(out, json.dumps(report, indent=2, sort_keys=True) + "\n")
+    write_metrics(out, report)
     typer.echo(json.dumps(report, indent=2, sort_keys=True))

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from pipeline.config import GanProfile
+from pipeline.data.images import read_rgb
 from pipeline.models.cyclegan import (
     CheckpointError,
     NLayerDiscriminator,
@@ -23,7 +24,7 @@ from pipeline.models.cyclegan import (
     load_generator,
 )
 from pipeline.translation.domains import Domains, domains
-from pipeline.translation.images import read_rgb, to_tensor, to_uint8
+from pipeline.translation.images import to_tensor, to_uint8
 from pipeline.translation.pool import ImagePool
 from pipeline.translation.schedule import lr_factor
 from pipeline.translation.stats import SetStats, distances
@@ -104,7 +105,7 @@ def test_official_checkpoint_with_stale_norm_stats_loads_strictly_and_translates
 def test_a_pickled_object_is_refused_with_a_clear_error(tmp_path):
     path = tmp_path / "evil.pth"
     torch.save({"model.1.weight": torch.zeros(1), "opts": Path("x")}, path)  # a non-tensor class in the pickle
-    with pytest.raises(CheckpointError, match="weights_only=True"):
+    with pytest.raises(CheckpointError, match="untrusted input and is refused"):
         load_generator(path)
     plain = tmp_path / "plain.pkl"
     plain.write_bytes(pickle.dumps({"a": 1}, protocol=2))

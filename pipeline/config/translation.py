@@ -52,14 +52,15 @@ class GanProfile:
     crop_size: int = 256
     flip: bool = True
     # logging
-    sample_images: int = 2  # held-out day images in the per-epoch sample grid
+    sample_images: int = 2  # held-out day images in the sample grid (dvclive)
+    sample_every: int = 1  # epochs between sample grids (the last epoch always gets one)
 
     def __post_init__(self) -> None:
         if self.crop_size % 4:
             raise ConfigError(f"translation profile: crop_size {self.crop_size} must be a multiple of 4")
         if self.preprocess != "crop" and self.load_size < self.crop_size:
             raise ConfigError(f"translation profile: load_size {self.load_size} < crop_size {self.crop_size}")
-        for name in ("ngf", "ndf", "n_layers_d", "n_epochs", "batch_size", "crop_size"):
+        for name in ("ngf", "ndf", "n_layers_d", "n_epochs", "batch_size", "crop_size", "sample_every"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"translation profile: {name} must be >= 1, got {getattr(self, name)}")
         if self.n_epochs_decay < 0 or self.n_blocks < 0 or self.pool_size < 0:

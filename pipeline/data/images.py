@@ -18,17 +18,22 @@ from pipeline.data.errors import DataError
 MAX_PIXEL_VALUE = 255.0
 
 
-def read_bgr(path: str | Path) -> np.ndarray:
-    """uint8 ``(H, W, 3)`` BGR of an image file; DataError naming the file if it is missing or unreadable."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+def read_bgr(path: str | Path, kind: str = "PNG/JPEG image") -> np.ndarray:
+    """uint8 ``(H, W, 3)`` BGR of an image file; a one-line DataError naming the file (and ``kind``, what it
+    should be) if it is missing, empty or undecodable. The one image decoder of every stage."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: expected a {kind} file, got none (re-run the stage that writes it)")
+    data = np.fromfile(path, dtype=np.uint8)
+    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
     if image is None:
-        raise DataError(f"{path}: missing or unreadable image (re-run `dvc repro` to restore it)")
+        raise DataError(f"{path}: expected a decodable {kind}, got {data.size} undecodable bytes")
     return image
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
-    """uint8 ``(H, W, 3)`` RGB of an image file (for figures)."""
-    return cv2.cvtColor(read_bgr(path), cv2.COLOR_BGR2RGB)
+    """uint8 ``(H, W, 3)`` RGB (C-contiguous) of an image file."""
+    return np.ascontiguousarray(read_bgr(path)[..., ::-1])
 
 
 def network_rgb(bgr: np.ndarray, size: tuple[int, int]) -> np.ndarray:

@@ -36,7 +36,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
@@ -114,15 +114,27 @@ def validate_frames(df: pd.DataFrame, where: str = "frames") -> None:
 def write_frames(path: str | Path, df: pd.DataFrame, metadata: dict[str, Any]) -> None:
     """Validate and write ``frames.parquet`` atomically with ``metadata`` in the schema."""
     validate_frames(df, str(path))
-    df = df.loc[:, list(FRAME_COLUMNS)].reset_index(drop=True)
-    table = pa.Table.from_pandas(df, schema=FRAME_SCHEMA, preserve_index=False)
-    meta = dict(table.schema.metadata or {})
-    meta.pop(b"pandas", None)  # pandas' own metadata embeds version strings: keep the file stable
-    meta[METADATA_KEY] = json.dumps(metadata, sort_keys=True).encode()
-    table = table.replace_schema_metadata(meta)
+    write_parquet(path, df, FRAME_SCHEMA, metadata)
+
+
+def write_parquet(path: str | Path, df: pd.DataFrame, schema: pa.Schema, metadata: Mapping[str, Any]) -> None:
+    """Write the ``schema`` columns of ``df`` atomically as zstd parquet, ``metadata`` (JSON) in the schema.
+
+    pandas' own schema metadata is dropped: it embeds version strings, and the bytes must not depend on
+    the installed pandas. Every manifest (frames, pairs) is written by this function."""
+    df = df.loc[:, list(schema.names)].reset_index(drop=True)
+    table = pa.Table.from_pandas(df, schema=schema, preserve_index=False)
+    meta = {k: v for k, v in (table.schema.metadata or {}).items() if k != b"pandas"}
+    meta[METADATA_KEY] = json.dumps(dict(metadata), sort_keys=True).encode()
     sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd")
+    pq.write_table(table.replace_schema_metadata(meta), sink, compression="zstd")
     atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def read_parquet(path: Path) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """A table written by :func:`write_parquet` and its metadata."""
+    table = pq.read_table(path)
+    return table.to_pandas(), json.loads((table.schema.metadata or {}).get(METADATA_KEY, b"{}"))
 
 
 def read_frames(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -130,9 +142,7 @@ def read_frames(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
     path = Path(path)
     if not path.exists():
         raise ManifestError(f"{path}: no frame manifest here (run the extract stage first)")
-    table = pq.read_table(path)
-    meta = json.loads((table.schema.metadata or {}).get(METADATA_KEY, b"{}"))
-    return table.to_pandas(), meta
+    return read_parquet(path)
 
 
 def pose_column(poses: np.ndarray) -> list[list[float]]:

@@ -40,13 +40,11 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from pipeline.config import IDENTITY_VIEW, TARGET_CONDITIONS, PairsDatasetConfig
 from pipeline.data.errors import DataError
-from pipeline.data.manifest import METADATA_KEY
+from pipeline.data.manifest import read_parquet, write_parquet
 from pipeline.data.samples import sample_rows
-from pipeline.utils.atomic import atomic_write_bytes
 
 HARD_CONDITIONS = tuple(sorted(TARGET_CONDITIONS))  # ("night", "rain")
 SLOTS = ("target", "prev", "next")
@@ -200,12 +198,7 @@ def validate_pairs(pairs: pd.DataFrame, conditions: list[str]) -> None:
 
 def write_pairs(path: str | Path, pairs: pd.DataFrame, metadata: Mapping[str, Any]) -> None:
     """Write ``pairs`` (validated by :func:`build_pairs`) atomically with ``metadata`` in the schema."""
-    table = pa.Table.from_pandas(pairs.loc[:, list(PAIR_COLUMNS)], schema=PAIR_SCHEMA, preserve_index=False)
-    meta = {k: v for k, v in (table.schema.metadata or {}).items() if k != b"pandas"}  # version-free bytes
-    meta[METADATA_KEY] = json.dumps(dict(metadata), sort_keys=True).encode()
-    sink = pa.BufferOutputStream()
-    pq.write_table(table.replace_schema_metadata(meta), sink, compression="zstd")
-    atomic_write_bytes(path, sink.getvalue().to_pybytes())
+    write_parquet(path, pairs, PAIR_SCHEMA, metadata)
 
 
 def read_pairs(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -213,5 +206,4 @@ def read_pairs(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
     path = Path(path)
     if not path.is_file():
         raise PairsError(f"{path}: no pair manifest here (run `promptmono pairs` first)")
-    table = pq.read_table(path)
-    return table.to_pandas(), json.loads((table.schema.metadata or {}).get(METADATA_KEY, b"{}"))
+    return read_parquet(path)

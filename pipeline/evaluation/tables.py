@@ -26,3 +26,31 @@ def depth_table(name: str, metrics: dict) -> str:
             row += f"   {flat if flat is None else f'{flat:12.3f}'}  {mean if mean is None else f'{mean:12.3f}'}"
             lines.append(row)
     return "\n".join(lines)
+
+
+def stage_timings(lock: dict, read_json) -> list[tuple[str, float | None]]:
+    """``(stage, stage_seconds)`` per stage of a parsed ``dvc.lock``, in its order, from the metric JSON
+    files each stage lists among its outputs (``read_json(path) -> dict | None``). A stage whose metric
+    files hold no ``stage_seconds`` gets None."""
+    rows = []
+    for name, stage in (lock.get("stages") or {}).items():
+        seconds = None
+        for out in stage.get("outs") or []:
+            path = str(out.get("path", ""))
+            if path.endswith(".json"):
+                doc = read_json(path)
+                if isinstance(doc, dict) and isinstance(doc.get("stage_seconds"), (int, float)):
+                    seconds = float(doc["stage_seconds"])
+        rows.append((name, seconds))
+    return rows
+
+
+def timings_table(rows: list[tuple[str, float | None]]) -> str:
+    """The `make demo` table of stage wall times (and their sum)."""
+    width = max([len(name) for name, _ in rows] + [len("total (inside the stages)")])
+    lines = [f"{'stage'.ljust(width)}  seconds", f"{'-' * width}  -------"]
+    for name, seconds in rows:
+        lines.append(f"{name.ljust(width)}  {'-' if seconds is None else f'{seconds:7.1f}'}")
+    total = sum(s for _, s in rows if s is not None)
+    lines.append(f"{'total (inside the stages)'.ljust(width)}  {total:7.1f}")
+    return "\n".join(lines)

@@ -19,8 +19,14 @@ SSIM_WINDOW = 3  # local window (px), Monodepth2's AvgPool2d(3, 1) after Reflect
 
 
 def _local_mean(x: torch.Tensor) -> torch.Tensor:
+    """Mean over the reflection-padded 3x3 window: Monodepth2's ``AvgPool2d(3, 1)(ReflectionPad2d(1)(x))``,
+    computed as two 3-tap sums of shifted slices (same values to ~2e-7; 3.6x faster forward and 2.2x faster
+    forward + backward on CPU than ``avg_pool2d``, the largest single cost of a training step)."""
     pad = SSIM_WINDOW // 2
-    return F.avg_pool2d(F.pad(x, (pad, pad, pad, pad), mode="reflect"), SSIM_WINDOW, stride=1)
+    p = F.pad(x, (pad, pad, pad, pad), mode="reflect")
+    h, w = x.shape[-2:]
+    rows = sum(p[..., i : i + h, :] for i in range(SSIM_WINDOW))
+    return sum(rows[..., j : j + w] for j in range(SSIM_WINDOW)) / (SSIM_WINDOW * SSIM_WINDOW)
 
 
 def ssim_dissimilarity(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -50,6 +56,13 @@ def photometric_error(pred: torch.Tensor, target: torch.Tensor, alpha: float) ->
     return alpha * ssim_dissimilarity(pred, target).mean(1, keepdim=True) + (1 - alpha) * l1
 
 
+def errors_against(target: torch.Tensor, images: list[torch.Tensor], alpha: float) -> torch.Tensor:
+    """``pe(image_k, target)`` of every image, ``(B, K, H, W)``: one batched call (same values as K calls)."""
+    k = len(images)
+    errors = photometric_error(torch.cat(images, 0), target.repeat(k, 1, 1, 1), alpha)
+    return torch.cat(errors.chunk(k, 0), 1)
+
+
 def reprojection_loss(
     target: torch.Tensor,
     warped_sources: list[torch.Tensor],
@@ -59,6 +72,7 @@ def reprojection_loss(
     min_reprojection: bool,
     identity_noise: float = 1e-5,
     generator: torch.Generator | None = None,
+    identity_errors: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
     """Monodepth2's photometric loss ``L_p = min_t' pe(I_t, I_{t'->t})`` (Eq. 2) with auto-masking.
 
@@ -73,6 +87,9 @@ def reprojection_loss(
       identity error, which carries no gradient. Without ``min_reprojection`` the identity errors are averaged
       too, and the averaged identity competes with the averaged reprojection (Monodepth2's avg_reprojection).
 
+    ``identity_errors``: ``errors_against(target, sources, alpha)`` when already computed (it does not depend
+    on the depth, so a training step computes it once for all its scales); the noise is still drawn here.
+
     Returns ``(loss, automask, per_pixel)``: the mean of ``per_pixel`` ``(B, 1, H, W)`` (the selected error),
     and the mask ``(B, 1, H, W)``, True where a reprojection error was selected (None without automask).
     """
@@ -80,13 +97,13 @@ def reprojection_loss(
         raise ValueError("reprojection_loss needs at least one warped source")
     if automask and not sources:
         raise ValueError("auto-masking needs the unwarped sources")
-    reprojection = torch.cat([photometric_error(w, target, alpha) for w in warped_sources], 1)
+    reprojection = errors_against(target, warped_sources, alpha)
     if not min_reprojection:
         reprojection = reprojection.mean(1, keepdim=True)
     if not automask:
         per_pixel = reprojection.min(1, keepdim=True).values
         return per_pixel.mean(), None, per_pixel
-    identity = torch.cat([photometric_error(s, target, alpha) for s in sources], 1)
+    identity = errors_against(target, sources, alpha) if identity_errors is None else identity_errors
     if not min_reprojection:
         identity = identity.mean(1, keepdim=True)
     noise = torch.randn(identity.shape, generator=generator, dtype=identity.dtype, device=identity.device)

@@ -31,6 +31,8 @@ from typing import Mapping
 import torch
 from torch import nn
 
+from pipeline.models.checkpoint import CheckpointError, load_checkpoint, load_state
+
 #: downsampling stages of the ResNet generator (fixed in the original: 2, so sizes must divide by 4)
 N_DOWNSAMPLING = 2
 SIZE_MULTIPLE = 2**N_DOWNSAMPLING
@@ -41,10 +43,6 @@ D_KERNEL = 4
 INIT_GAIN = 0.02
 #: buffer names that old (track_running_stats=True) checkpoints carry for InstanceNorm layers
 STALE_NORM_BUFFERS = ("running_mean", "running_var", "num_batches_tracked")
-
-
-class CheckpointError(ValueError):
-    """A generator checkpoint that cannot be read or does not match the CycleGAN layout."""
 
 
 def _norm(channels: int) -> nn.InstanceNorm2d:
@@ -180,21 +178,11 @@ def infer_generator_shape(state: Mapping[str, torch.Tensor]) -> tuple[int, int]:
 
 def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     """A bare ``{name: tensor}`` state dict from ``path``, read with ``weights_only=True`` (no code runs)."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no checkpoint file here")
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # UnpicklingError, RuntimeError (not a zip / torch file), EOFError
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(
-            f"{path}: not a plain tensor state dict readable with torch.load(weights_only=True) "
-            f"({type(e).__name__}: {first}); save it with torch.save(net.state_dict(), path)"
-        ) from None
-    if isinstance(obj, dict) and "state_dict" in obj and isinstance(obj["state_dict"], dict):
+    obj = load_checkpoint(path)
+    if "state_dict" in obj and isinstance(obj["state_dict"], dict):
         obj = obj["state_dict"]
-    if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):
-        raise CheckpointError(f"{path}: expected a dict of tensors (a state_dict), got {type(obj).__name__}")
+    if not all(isinstance(v, torch.Tensor) for v in obj.values()):
+        raise CheckpointError(f"{path}: expected a dict of tensors (a state_dict), got other values too")
     return dict(obj)
 
 
@@ -203,24 +191,7 @@ def load_generator_state(state: Mapping[str, torch.Tensor], where: str = "checkp
     state = clean_state_dict(state)
     ngf, n_blocks = infer_generator_shape(state)
     net = ResnetGenerator(ngf=ngf, n_blocks=n_blocks)
-    expected = net.state_dict()
-    missing = [k for k in expected if k not in state]
-    unexpected = [k for k in state if k not in expected]
-    wrong = [
-        f"{k} {tuple(state[k].shape)} (expected {tuple(v.shape)})"
-        for k, v in expected.items()
-        if k in state and tuple(state[k].shape) != tuple(v.shape)
-    ]
-    if missing or unexpected or wrong:
-        parts = [f"{where}: does not match a CycleGAN ResnetGenerator(ngf={ngf}, n_blocks={n_blocks})"]
-        if missing:
-            parts.append(f"missing keys {missing[:8]}{' ...' if len(missing) > 8 else ''}")
-        if unexpected:
-            parts.append(f"unexpected keys {unexpected[:8]}{' ...' if len(unexpected) > 8 else ''}")
-        if wrong:
-            parts.append(f"wrong shapes {wrong[:4]}")
-        raise CheckpointError("; ".join(parts))
-    net.load_state_dict(state, strict=True)
+    load_state(net, state, f"{where} (a CycleGAN ResnetGenerator with ngf={ngf}, n_blocks={n_blocks})")
     return net.eval()
 
 

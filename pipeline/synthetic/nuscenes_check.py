@@ -30,12 +30,12 @@ from typing import Any
 import numpy as np
 
 from pipeline.data.depth_png import decode_depth_png
+from pipeline.data.nuscenes.conditions import condition_from_description
 from pipeline.synthetic.nuscenes_format import (
     CAM_CHANNEL,
     DEFAULT_VERSION,
     LIDAR_CHANNEL,
     SCENES_JSON,
-    condition_from_description,
     depth_filename,
     official_split_scenes,
 )

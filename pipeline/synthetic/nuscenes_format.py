@@ -50,6 +50,7 @@ import cv2
 import numpy as np
 
 from pipeline.data.depth_png import DENSE_DEPTH_PNG_PARAMS, encode_depth_png
+from pipeline.data.nuscenes.conditions import CONDITIONS, condition_from_description
 from pipeline.geometry.transforms import matrix_to_quat_wxyz, rot_z
 from pipeline.utils.atomic import atomic_write_bytes
 
@@ -101,7 +102,6 @@ DATE_RE = re.compile(r"^\d{4}-\d{2}-\d{2}$")  # log.date_captured (B3)
 # Scene ids the CAN-bus API refuses (B8: 161-168, 170-176, 309-314; 169 is avoided too).
 CAN_BUS_BLACKLIST_IDS = frozenset(range(161, 177)) | frozenset(range(309, 315))
 
-CONDITIONS = ("day-clear", "night", "day-rain")
 SPLITS = ("train", "val")
 REAL_LOCATIONS = ("singapore-onenorth", "singapore-hollandvillage", "singapore-queenstown", "boston-seaport")
 
@@ -171,16 +171,6 @@ def default_T_ego_cam() -> np.ndarray:
 def default_T_ego_lidar() -> np.ndarray:
     """LIDAR_TOP -> ego (4x4): -90 deg yaw, so lidar x right, y forward, z up (B3)."""
     return se3(rot_z(LIDAR_TOP_YAW_RAD), LIDAR_TOP_TRANSLATION)
-
-
-def condition_from_description(description: str) -> str:
-    """The maintainers' rule (B6): case-insensitive 'night' -> night, else 'rain' -> day-rain, else day-clear."""
-    text = description.lower()
-    if "night" in text:
-        return "night"
-    if "rain" in text:
-        return "day-rain"
-    return "day-clear"
 
 
 def scene_id(name: str) -> int:

@@ -25,7 +25,13 @@ import torch.nn.functional as F
 
 from pipeline.config import LossConfig, ModelConfig
 from pipeline.geometry.warp import disp_to_depth, relative_pose, transformation_from_parameters, warp
-from pipeline.losses import edge_aware_smoothness, reprojection_loss, self_distillation_loss, velocity_loss
+from pipeline.losses import (
+    edge_aware_smoothness,
+    errors_against,
+    reprojection_loss,
+    self_distillation_loss,
+    velocity_loss,
+)
 
 #: source slots of a sample: index into the (target, prev, next) stack -> Monodepth2 frame id
 SOURCES = {1: -1, 2: 1}
@@ -81,6 +87,8 @@ def training_losses(
             easy_disps = (easy_net or depth_net)(batch["easy_aug"][:, 0])
     poses, translations = source_poses(batch, pose_net, pose_source)
     sources = [easy[:, s] for s in SOURCES]
+    # the identity errors pe(I_t, I_t') of auto-masking do not depend on depth: once per step, not per scale
+    identity = errors_against(target, sources, loss_cfg.ssim_alpha) if loss_cfg.automask else None
     logs: dict[str, float] = {}
     total = torch.zeros((), device=easy.device)
     for s in model_cfg.scales:
@@ -90,7 +98,7 @@ def training_losses(
         warped = [warp(src, depth, poses[slot], batch["K"], batch["inv_K"])[0] for src, slot in zip(sources, SOURCES)]
         lp, _, _ = reprojection_loss(
             target, warped, sources, loss_cfg.ssim_alpha, automask=loss_cfg.automask,
-            min_reprojection=loss_cfg.min_reprojection, generator=generator,
+            min_reprojection=loss_cfg.min_reprojection, generator=generator, identity_errors=identity,
         )
         image_s = target if s == 0 else F.interpolate(target, size=disp.shape[-2:], mode="area")
         smooth = edge_aware_smoothness(disp, image_s)

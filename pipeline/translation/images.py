@@ -6,8 +6,6 @@ Outputs map back with ``(y + 1) * 127.5``, rounded (the original truncates; roun
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import torch
@@ -27,18 +25,6 @@ PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 3]
 
 class ImageError(ValueError):
     """An image file that is missing, undecodable or of an unexpected size."""
-
-
-def read_rgb(path: str | Path) -> np.ndarray:
-    """(H, W, 3) uint8 RGB; ImageError naming the file if it is missing or undecodable."""
-    path = Path(path)
-    if not path.is_file():
-        raise ImageError(f"{path}: expected an image file, got none")
-    data = np.fromfile(path, dtype=np.uint8)
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if image is None:
-        raise ImageError(f"{path}: expected a decodable PNG/JPEG image, got {data.size} undecodable bytes")
-    return np.ascontiguousarray(image[..., ::-1])
 
 
 def encode_rgb(image: np.ndarray, suffix: str) -> bytes:

@@ -43,9 +43,10 @@ import torch
 from torch import nn
 
 from pipeline.config import GanProfile, to_dict
+from pipeline.data.images import read_rgb
 from pipeline.models.cyclegan import NLayerDiscriminator, ResnetGenerator, count_parameters, init_weights
 from pipeline.translation.domains import Domains
-from pipeline.translation.images import read_rgb, to_tensor, to_uint8
+from pipeline.translation.images import to_tensor, to_uint8
 from pipeline.translation.pool import ImagePool
 from pipeline.translation.schedule import lr_factor
 from pipeline.translation.stats import SetStats, distances
@@ -370,7 +371,7 @@ def run_train(
             if heldout is not None and epoch in eval_at:
                 for k, v in heldout.after(model, EVAL_SUBSET).items():
                     live.log_metric(f"heldout/{k}", v)
-            if grid_images:
+            if grid_images and (epoch % prof.sample_every == 0 or epoch == total):
                 live.log_image(f"samples/{epoch:03d}.png", sample_grid(model, grid_images, target))
             for name, net in model.nets.items():
                 _save(net.state_dict(), out / checkpoint_name(name))

@@ -31,9 +31,10 @@ import torch
 from torch import nn
 
 from pipeline.data.errors import DataError
+from pipeline.data.images import read_rgb
 from pipeline.data.samples import frames_to_translate
 from pipeline.models.cyclegan import SIZE_MULTIPLE, load_generator
-from pipeline.translation.images import IMAGE_SUFFIXES, encode_rgb, pad_to_multiple, read_rgb, to_tensor, to_uint8
+from pipeline.translation.images import IMAGE_SUFFIXES, encode_rgb, pad_to_multiple, to_tensor, to_uint8
 from pipeline.utils.atomic import atomic_directory, atomic_write_text
 
 RECORD_FILE = "translated.json"

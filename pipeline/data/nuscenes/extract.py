@@ -61,6 +61,8 @@ from tqdm import tqdm
 from pipeline.config import NuScenesExtractConfig, to_dict
 from pipeline.data import manifest
 from pipeline.data.errors import DataError
+from pipeline.data.images import read_bgr
+from pipeline.data.nuscenes.conditions import condition_from_description
 from pipeline.data.nuscenes.groundtruth import (
     RecordTables,
     encode_sparse_depth,
@@ -109,21 +111,6 @@ TIMING_KEYS = ("seconds", "frames_per_second", "workers")
 # --------------------------------------------------------------------------------------------------
 # Small pure helpers
 # --------------------------------------------------------------------------------------------------
-
-
-def condition_from_description(description: str) -> str:
-    """Condition of a scene from its free-text description, case-insensitive substring tests:
-    'night' -> ``night``, else 'rain' -> ``day-rain``, else ``day-clear``.
-
-    This is md4all's weather rule (datasets.md §2.1: night-clear and night-rain both count as ``night``)
-    and the devkit maintainers' advice (formats.md B6). 'after rain' counts as rain, as in md4all.
-    """
-    text = description.lower()
-    if "night" in text:
-        return "night"
-    if "rain" in text:
-        return "day-rain"
-    return "day-clear"
 
 
 def scale_intrinsics(
@@ -371,12 +358,7 @@ class FrameResult:
 def read_camera_image(path: Path, expected_size: tuple[int, int]) -> np.ndarray:
     """BGR uint8 image of a CAM_FRONT JPEG; DataError naming the file if missing, undecodable or of
     another size than its sample_data record says."""
-    if not path.is_file():
-        raise DataError(f"{path}: expected a CAM_FRONT JPEG image, got no file")
-    data = np.fromfile(path, dtype=np.uint8)
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if image is None:
-        raise DataError(f"{path}: expected a decodable JPEG image, got {data.size} undecodable bytes")
+    image = read_bgr(path, "CAM_FRONT JPEG image")
     size = (image.shape[1], image.shape[0])
     if size != tuple(expected_size):
         want = f"{expected_size[0]}x{expected_size[1]}"
