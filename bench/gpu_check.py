@@ -24,7 +24,7 @@ sys.path.insert(0, str(REPO))
 
 from bench.train_step_time import VARIANTS, make_batch  # noqa: E402
 from pipeline.config import LossConfig  # noqa: E402
-from pipeline.models.depth_net import DepthNet  # noqa: E402
+from pipeline.models.depth_net import DepthNet, to_channels_last  # noqa: E402
 from pipeline.train.step import training_losses  # noqa: E402
 
 
@@ -49,7 +49,7 @@ def parity(width: int, height: int) -> dict:
 def throughput(name: str, width: int, height: int, batch_size: int, steps: int) -> dict:
     cfg = VARIANTS[name]
     torch.manual_seed(0)
-    net = DepthNet(cfg).cuda().to(memory_format=torch.channels_last)
+    net = to_channels_last(DepthNet(cfg).cuda())
     opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=1e-4)
     batch = {k: v.cuda() for k, v in make_batch(batch_size, width, height, torch.Generator().manual_seed(0)).items()}
     batch["hard"] = batch["hard"].contiguous(memory_format=torch.channels_last)

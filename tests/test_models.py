@@ -280,3 +280,23 @@ def test_summary_stage_prints_the_counts(runner, tmp_path):
     assert data["decoder"] == 3_152_724 and data["prompt_module"] == 968_920
     assert data["prompt_breakdown"]["cgpb"] == 0
     assert data["encoder_without_fc"] == 11_176_512
+
+
+def test_channels_last_conversion_works_with_the_gcpa_module():
+    """Plain net.to(memory_format=channels_last) raises on GCPA's 5-D Conv3d weights (the CUDA bf16 path)."""
+    import pytest as _pytest
+
+    from pipeline.config import ModelConfig
+    from pipeline.models.depth_net import DepthNet, to_channels_last
+
+    net = DepthNet(ModelConfig())
+    with _pytest.raises(RuntimeError):
+        DepthNet(ModelConfig()).to(memory_format=torch.channels_last)
+    x = torch.rand(1, 3, 64, 128)
+    with torch.no_grad():
+        before = net(x)[0]
+        to_channels_last(net)
+        after = net(x.contiguous(memory_format=torch.channels_last))[0]
+    conv = next(m for m in net.modules() if isinstance(m, torch.nn.Conv2d))
+    assert conv.weight.is_contiguous(memory_format=torch.channels_last)
+    assert torch.allclose(before, after, atol=1e-5)

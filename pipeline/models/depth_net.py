@@ -30,3 +30,14 @@ class DepthNet(nn.Module):
         if h % SIZE_MULTIPLE or w % SIZE_MULTIPLE:
             raise ValueError(f"DepthNet: input {h}x{w}: height and width must be multiples of {SIZE_MULTIPLE}")
         return self.decoder(self.encoder(image))
+
+
+def to_channels_last(net: nn.Module) -> nn.Module:
+    """Put every 2-D convolution's weight in channels_last (CUDA bf16 training), in place.
+
+    ``net.to(memory_format=torch.channels_last)`` would fail on the GCPA module: its Conv3d weights are 5-D,
+    and torch applies the 4-D format to every 4-D or 5-D tensor. Returns ``net``."""
+    for module in net.modules():
+        if isinstance(module, nn.Conv2d):
+            module.to(memory_format=torch.channels_last)
+    return net

@@ -28,7 +28,7 @@ from pipeline.config import Params, to_dict
 from pipeline.data.manifest import read_frames
 from pipeline.data.pairs import read_pairs
 from pipeline.models.checkpoint import MODEL_FILE, MODEL_FORMAT, load_monodepth2_weights, load_state
-from pipeline.models.depth_net import DepthNet
+from pipeline.models.depth_net import DepthNet, to_channels_last
 from pipeline.models.pose import PoseNet
 from pipeline.train import distributed
 from pipeline.train.dataset import TrainDataset
@@ -180,7 +180,7 @@ def run_training(
     amp = device.type == "cuda" and cfg.amp or device.type == "cpu" and cfg.cpu_bf16
     channels_last = device.type == "cuda" and cfg.amp
     if channels_last:
-        depth = depth.to(memory_format=torch.channels_last)
+        depth = to_channels_last(depth)
     depth_train, pose_train = depth, pose
     if info.enabled:
         from torch.nn.parallel import DistributedDataParallel as DDP
