@@ -242,6 +242,7 @@ stages:
         - pipeline/models/depth_net.py
         - pipeline/models/checkpoint.py
         - pipeline/geometry/warp.py
+        - pipeline/geometry/pose_errors.py
         - pipeline/losses
         - pipeline/data/pairs.py
         - pipeline/data/manifest.py
@@ -291,6 +292,7 @@ stages:
         - pipeline/evaluation/inference.py
         - pipeline/evaluation/metrics.py
         - pipeline/evaluation/paper.py
+        - pipeline/evaluation/pose_eval.py
         - pipeline/evaluation/protocols.py
         - pipeline/evaluation/report.py
         - pipeline/evaluation/testset.py
@@ -300,8 +302,10 @@ stages:
         - pipeline/models/gcpa.py
         - pipeline/models/promptir.py
         - pipeline/models/depth_net.py
+        - pipeline/models/pose.py
         - pipeline/models/checkpoint.py
         - pipeline/geometry/warp.py
+        - pipeline/geometry/pose_errors.py
         - pipeline/utils/device.py
         - pipeline/data/depth_png.py
         - pipeline/data/images.py

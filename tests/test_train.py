@@ -301,3 +301,82 @@ def test_params_file_parses_with_every_profile():
     p = load_params(PARAMS)
     for name in p.train.profiles:
         assert p.train.selected(name).size_of("robotcar")
+
+
+class _TrueMotionPoseNet(torch.nn.Module):
+    """A stand-in pose net that outputs the true motion of the batch's pairs, in the order and convention
+    `source_poses` asks for: (prev, target) -> T_target_prev (inverted by the step), (target, next) ->
+    T_next_target."""
+
+    def __init__(self, t_world: torch.Tensor) -> None:
+        super().__init__()
+        from scipy.spatial.transform import Rotation
+
+        from pipeline.geometry.warp import relative_pose
+
+        motions = [relative_pose(t_world[:, 1], t_world[:, 0]), relative_pose(t_world[:, 0], t_world[:, 2])]
+        m = torch.cat(motions).double()
+        self.axisangle = torch.from_numpy(Rotation.from_matrix(m[:, :3, :3].numpy()).as_rotvec()).float()
+        self.translation = m[:, :3, 3].float()
+        self.calls = 0
+
+    def forward(self, frame_a, frame_b):
+        self.calls += 1
+        assert frame_a.shape[0] == self.translation.shape[0]
+        return self.axisangle, self.translation
+
+
+def test_a_pose_net_that_outputs_the_true_motion_reproduces_the_gt_pose_transforms_and_loss(tiny_robotcar):
+    from pipeline.geometry.warp import relative_pose
+    from pipeline.models.depth_net import DepthNet
+    from pipeline.train.step import SOURCES, source_poses, training_losses
+
+    torch.manual_seed(0)
+    net = DepthNet(ModelConfig(gcpa=False))
+    batch = _batch(tiny_robotcar)
+    t_world = batch["T_world_cam"]
+    stub = _TrueMotionPoseNet(t_world)
+    learned, _ = source_poses(batch, stub, "learned")
+    gt, _ = source_poses(batch, None, "gt")
+    for s in SOURCES:
+        expected = torch.linalg.inv(t_world[:, s]) @ t_world[:, 0]  # inv(T_world_source) @ T_world_target
+        assert torch.allclose(gt[s].double(), expected, atol=1e-6)
+        assert torch.allclose(learned[s].double(), expected, atol=1e-5)
+        assert torch.allclose(relative_pose(t_world[:, 0], t_world[:, s]).double(), expected, atol=1e-9)
+    gen = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    out_gt = training_losses(batch, net, None, ModelConfig(gcpa=False), LossConfig(), "gt", gen())
+    out_learned = training_losses(batch, net, stub, ModelConfig(gcpa=False), LossConfig(), "learned", gen())
+    assert out_learned.logs["total"] == pytest.approx(out_gt.logs["total"], rel=1e-5)
+    # and the diagnostics see a perfect pose
+    assert out_learned.logs["pose/translation_ratio"] == pytest.approx(1.0, abs=1e-4)
+    assert out_learned.logs["pose/translation_cosine"] == pytest.approx(1.0, abs=1e-4)
+    assert out_learned.logs["pose/rotation_error_deg"] < 0.05
+    assert "pose/translation_ratio" not in out_gt.logs and "depth/median" in out_gt.logs
+
+
+def test_learned_pose_trains_end_to_end_and_evaluate_scores_the_pose_net(runner, tiny_robotcar, tmp_path):
+    """`train` with pose.source=learned on the tiny world logs the pose errors; `evaluate` puts the pose net's
+    test-sequence errors under `pose` in the metrics JSON and the report."""
+    import json
+
+    from stages.cli import app
+
+    out = tmp_path / "out"
+    result = runner.invoke(app, _train_args(tiny_robotcar, out, tmp_path / "ckpt", "--set", "pose.source=learned",
+                                            "--set", "pose.translation_scale=1.0"))
+    assert result.exit_code == 0, result.output
+    curve = json.loads((out / "train.json").read_text())["curve"]
+    assert all("pose/translation_ratio" in row and "automask/reprojection_fraction" in row for row in curve)
+    metrics, report = tmp_path / "m.json", tmp_path / "r.md"
+    result = runner.invoke(app, ["evaluate", "--dataset", "robotcar", "--frames", str(tiny_robotcar["frames"]),
+                                 "--model", str(out / "model.pt"), "--metrics", str(metrics), "--report", str(report),
+                                 "--qualitative", str(tmp_path / "q.png"), "--bins-csv", str(tmp_path / "b.csv"),
+                                 "--device", "cpu", "--params", str(PARAMS)])
+    assert result.exit_code == 0, result.output
+    pose = json.loads(metrics.read_text())["pose"]
+    assert set(pose) == {"day", "night"}
+    for row in pose.values():
+        assert row["pairs"] >= 2 and row["step_m"] > 0.1
+        assert all(np.isfinite(row[k]) for k in ("translation_error_pct", "translation_ratio", "rotation_error_deg"))
+        assert row["ate_snippet_frames"] == 3 and row["snippets"] >= 1  # the tiny test chunk has 3 frames
+    assert "## Pose" in report.read_text()

@@ -47,6 +47,7 @@ from pipeline.evaluation.metrics import (
     ratio_summary,
     scored,
 )
+from pipeline.evaluation.pose_eval import evaluate_pose, load_pose_model
 from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
 from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
 from pipeline.utils.device import resolve_device
@@ -88,6 +89,7 @@ class EvaluationResult:
     samples: list[QualitativeSample]
     model: dict = field(default_factory=dict)  # model meta (pipeline.evaluation.inference.load_depth_model)
     notes: list[str] = field(default_factory=list)
+    pose: dict = field(default_factory=dict)  # {condition: pose metrics} of a learned pose net (pose_eval.py)
 
 
 class MeanDepthPrior:
@@ -306,4 +308,8 @@ def run_evaluation(
     result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress)
     result.model = meta
     result.notes = _model_notes(meta, test_set) + result.notes
+    pose_model = load_pose_model(model_path)
+    if pose_model is not None:
+        result.pose = evaluate_pose(pose_model[0], pose_model[1], frames_dir, dataset, next(net.parameters()).device)
+        log(f"pose net scored on {sum(r['pairs'] for r in result.pose.values())} test pairs")
     return result

@@ -179,6 +179,23 @@ def _counts_table(result: EvaluationResult) -> list[str]:
     return ["## Counts", "", *_table(header, rows), ""]
 
 
+def _pose_table(result: EvaluationResult) -> list[str]:
+    """The learned pose net against the dataset poses on the test chains (absent for GT-pose models)."""
+    if not result.pose:
+        return []
+    header = ["Condition", "Pairs", "Mean step (m)", "t error (model units)", "t error (% of step)",
+              "|t| pred / true", "t direction cosine", "R error (deg)", "ATE mean ± std", "ATE snippet frames"]
+    rows = []
+    for c, r in result.pose.items():
+        ate = "–" if r["ate_mean"] is None else f"{r['ate_mean']:.4f} ± {r['ate_std']:.4f}"
+        rows.append([BLOCK_TITLE.get(c, c), str(r["pairs"]), _fmt(r["step_m"]), _fmt(r["translation_error_m"]),
+                     _fmt(r["translation_error_pct"]), _fmt(r["translation_ratio"]), _fmt(r["translation_cosine"]),
+                     _fmt(r["rotation_error_deg"]), ate, str(r["ate_snippet_frames"] or "–")])
+    return ["## Pose (learned pose net vs the dataset poses, consecutive test frames)", "",
+            "ATE: Monodepth2's evaluate_pose.py protocol (snippets scale-aligned to the reference).", "",
+            *_table(header, rows), ""]
+
+
 def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, data_label: str) -> str:
     protocol = get_protocol(result.protocol)
     ours_label = f"ours (this run, {data_label})"
@@ -200,6 +217,7 @@ def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, da
     lines += _robotcar_tables(result, model_meta, ours_label) if dataset == "robotcar" else \
         _nuscenes_tables(result, model_meta, ours_label)
     lines += _counts_table(result)
+    lines += _pose_table(result)
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -42,7 +42,7 @@ from pipeline.train.state import (
     save_atomic,
     set_rng_state,
 )
-from pipeline.train.step import training_losses
+from pipeline.train.step import DIAGNOSTIC_GROUPS, training_losses
 from pipeline.utils.atomic import atomic_write_text
 from pipeline.utils.device import resolve_device
 from pipeline.utils.hashing import stable_seed, stable_token
@@ -244,7 +244,7 @@ def run_training(
                     history.append({"step": step, "epoch": epoch, "lr": optimizer.param_groups[0]["lr"], **mean})
                     live.step = step
                     for k, v in mean.items():
-                        live.log_metric(f"loss/{k}", v)
+                        live.log_metric(k if k.split("/")[0] in DIAGNOSTIC_GROUPS else f"loss/{k}", v)
                     live.log_metric("lr", optimizer.param_groups[0]["lr"])
                     live.next_step()
                     window = []

@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 
 from pipeline.config import LossConfig, ModelConfig
+from pipeline.geometry.pose_errors import pose_errors
 from pipeline.geometry.warp import disp_to_depth, relative_pose, transformation_from_parameters, warp
 from pipeline.losses import (
     edge_aware_smoothness,
@@ -35,6 +36,13 @@ from pipeline.losses import (
 
 #: source slots of a sample: index into the (target, prev, next) stack -> Monodepth2 frame id
 SOURCES = {1: -1, 2: 1}
+#: log groups that are diagnostics, not loss terms (the loop logs them under their own names)
+DIAGNOSTIC_GROUPS = ("pose", "depth", "automask")
+#: the depth head's sigmoid counts as saturated beyond these: s(1 - s) < 1 % of its maximum 1/4 (with
+#: depth in [0.1, 100] m: nearer than 0.1003 m or farther than ~36 m)
+SIGMOID_SATURATED = (0.0025, 0.9975)
+POSE_DIAGNOSTICS = ("translation_error_m", "translation_error_pct", "translation_ratio", "translation_cosine",
+                    "rotation_error_deg")
 
 
 @dataclass
@@ -86,17 +94,19 @@ def training_losses(
         with torch.no_grad():
             easy_disps = (easy_net or depth_net)(batch["easy_aug"][:, 0])
     poses, translations = source_poses(batch, pose_net, pose_source)
+    logs: dict[str, float] = {}
+    if pose_source != "gt" and "T_world_cam" in batch:
+        logs |= learned_pose_diagnostics(poses, batch["T_world_cam"])
     sources = [easy[:, s] for s in SOURCES]
     # the identity errors pe(I_t, I_t') of auto-masking do not depend on depth: once per step, not per scale
     identity = errors_against(target, sources, loss_cfg.ssim_alpha) if loss_cfg.automask else None
-    logs: dict[str, float] = {}
     total = torch.zeros((), device=easy.device)
     for s in model_cfg.scales:
         disp = disps[s].float()
         full = F.interpolate(disp, size=(height, width), mode="bilinear", align_corners=False)
         _, depth = disp_to_depth(full, model_cfg.min_depth, model_cfg.max_depth)
         warped = [warp(src, depth, poses[slot], batch["K"], batch["inv_K"])[0] for src, slot in zip(sources, SOURCES)]
-        lp, _, _ = reprojection_loss(
+        lp, mask, _ = reprojection_loss(
             target, warped, sources, loss_cfg.ssim_alpha, automask=loss_cfg.automask,
             min_reprojection=loss_cfg.min_reprojection, generator=generator, identity_errors=identity,
         )
@@ -104,6 +114,8 @@ def training_losses(
         smooth = edge_aware_smoothness(disp, image_s)
         term = loss_cfg.photometric_weight * lp + loss_cfg.smoothness_weight / (2**s) * smooth
         logs[f"photometric/{s}"] = float(lp.detach())
+        if s == 0:
+            logs |= depth_diagnostics(disps[0].detach(), depth.detach(), mask)
         logs[f"smoothness/{s}"] = float(smooth.detach())
         if use_sd:
             scaled_h, _ = disp_to_depth(disp, model_cfg.min_depth, model_cfg.max_depth)
@@ -121,3 +133,31 @@ def training_losses(
         logs["translation_m"] = float(torch.stack([t.norm(dim=1) for t in translations]).mean().detach())
     logs["total"] = float(total.detach())
     return StepOutput(total, logs, disps[0].detach())
+
+
+def learned_pose_diagnostics(poses: dict[int, torch.Tensor], t_world: torch.Tensor) -> dict[str, float]:
+    """Means over the batch's pairs of the learned transforms' errors against the dataset poses (logged to
+    dvclive: does pose learn?). Translation errors are in the model's units (metres only with velocity)."""
+    with torch.no_grad():
+        errs = [pose_errors(poses[s].detach(), relative_pose(t_world[:, 0], t_world[:, s])) for s in SOURCES]
+    out = {}
+    for key in POSE_DIAGNOSTICS:
+        values = torch.cat([e[key] for e in errs])
+        values = values[~values.isnan()]
+        if values.numel():
+            out[f"pose/{key}"] = float(values.mean())
+    return out
+
+
+def depth_diagnostics(disp: torch.Tensor, depth: torch.Tensor, automask: torch.Tensor | None) -> dict[str, float]:
+    """Scale-0 state of the depth head: median depth, the share of pixels whose sigmoid is saturated at
+    either bound (no gradient: the collapse of issue 11), and the share of pixels the auto-mask keeps."""
+    disp = disp.float()
+    out = {
+        "depth/median": float(depth.float().median()),
+        "depth/saturated_near": float((disp > SIGMOID_SATURATED[1]).float().mean()),
+        "depth/saturated_far": float((disp < SIGMOID_SATURATED[0]).float().mean()),
+    }
+    if automask is not None:
+        out["automask/reprojection_fraction"] = float(automask.float().mean())
+    return out

@@ -1,0 +1,133 @@
+"""Scoring a learned pose network on the test sequences against the dataset's poses (issue 11).
+
+Test chains: the test-split frames of a condition (targets and their neighbours), per sequence in time
+order, cut wherever two frames are more than ``CHAIN_GAP_FACTOR`` times the sequence's shortest frame
+interval apart (RobotCar: the consecutive test chunk; nuScenes: each keyframe with its previous and next
+CAM_FRONT sweep). For each consecutive pair (a, b) the network sees (a, b), as in training for a target a
+and a later source b, and predicts ``T_b_a``; the reference is ``inv(T_world_b) @ T_world_a`` from the
+extracted ``T_world_cam`` (RobotCar INS/VO as extracted, nuScenes ego poses).
+
+Per condition (:mod:`pipeline.geometry.pose_errors`): mean translation error (model units and % of the
+step), rotation error (degrees), predicted / true translation ratio, direction cosine, and Monodepth2's
+snippet ATE (``evaluate_pose.py``: 5-frame snippets, each scale-aligned): mean and std over all snippets
+of ``ATE_SNIPPET_FRAMES`` consecutive frames; chains shorter than that (nuScenes' 3-frame chains) are
+scored with their own length, recorded as ``ate_snippet_frames``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import pandas as pd
+import torch
+
+from pipeline.config import PoseConfig, build
+from pipeline.data.manifest import pose_matrix, read_frames
+from pipeline.evaluation.inference import load_image
+from pipeline.evaluation.testset import CONDITION_KEYS, FRAMES_FILE
+from pipeline.geometry.pose_errors import pose_errors, snippet_ate
+from pipeline.geometry.warp import relative_pose, transformation_from_parameters
+from pipeline.models.checkpoint import load_state, read_model
+from pipeline.models.pose import PoseNet
+
+#: consecutive frames further apart than this times the shortest interval start a new chain
+CHAIN_GAP_FACTOR = 1.5
+#: Monodepth2's evaluate_pose.py snippet length
+ATE_SNIPPET_FRAMES = 5
+#: the shortest chain that still gives a snippet ATE (two steps)
+MIN_ATE_FRAMES = 3
+POSE_METRICS = ("translation_error_m", "translation_error_pct", "translation_ratio", "translation_cosine",
+                "rotation_error_deg")
+
+
+def load_pose_model(path: str | Path) -> Optional[tuple[PoseNet, list[int]]]:
+    """``(PoseNet in eval mode, input size [W, H])`` of a PromptMono ``model.pt`` trained with a learned pose
+    net; None for a GT-pose model or a Monodepth2 folder."""
+    path = Path(path)
+    if path.is_dir():
+        return None
+    state = read_model(path)
+    params = state.get("params") or {}
+    pose_params = params.get("pose") or {}
+    if state.get("pose") is None or pose_params.get("source") == "gt":
+        return None
+    cfg = dataclasses.replace(build(PoseConfig, dict(pose_params), "pose"), pretrained=None)
+    net = PoseNet(cfg)
+    load_state(net, state["pose"], f"{path} (pose)")
+    return net.eval(), [int(v) for v in state["size"]]
+
+
+def pose_test_chains(frames: pd.DataFrame) -> dict[str, list[list[int]]]:
+    """Condition -> chains of row positions of consecutive test frames (module docstring)."""
+    test = frames[frames["split"] == "test"]
+    out: dict[str, list[list[int]]] = {}
+    for (_, condition), group in test.groupby(["sequence", "condition"], sort=True):
+        group = group.sort_values("timestamp_us")
+        times = group["timestamp_us"].to_numpy(dtype=np.int64)
+        rows = [frames.index.get_loc(i) for i in group.index]
+        if len(times) < 2:
+            continue
+        gaps = np.diff(times)
+        limit = CHAIN_GAP_FACTOR * gaps.min()
+        chain = [rows[0]]
+        for gap, row in zip(gaps, rows[1:]):
+            if gap > limit:
+                if len(chain) > 1:
+                    out.setdefault(condition, []).append(chain)
+                chain = []
+            chain.append(row)
+        if len(chain) > 1:
+            out.setdefault(condition, []).append(chain)
+    return out
+
+
+def _predict(net: PoseNet, images: list[np.ndarray], device: torch.device) -> torch.Tensor:
+    """``T_{k+1}_k`` (N-1, 4, 4) of a chain's N images."""
+    x = torch.from_numpy(np.stack(images)).to(device)
+    with torch.no_grad():
+        axisangle, translation = net(x[:-1], x[1:])
+    return transformation_from_parameters(axisangle.float(), translation.float(), invert=False).double().cpu()
+
+
+def evaluate_pose(
+    net: PoseNet, size: list[int], frames_dir: str | Path, dataset: str, device: str | torch.device = "cpu"
+) -> dict:
+    """``{condition key: {metric: mean, ..., ate_mean, ate_std, ate_snippet_frames, pairs, snippets}}``."""
+    frames_dir = Path(frames_dir)
+    frames, _ = read_frames(frames_dir / FRAMES_FILE)
+    frames = frames.reset_index(drop=True)
+    keys = CONDITION_KEYS[dataset]
+    device = torch.device(device)
+    net = net.to(device).eval()
+    out = {}
+    for condition, chains in pose_test_chains(frames).items():
+        per_pair: dict[str, list[torch.Tensor]] = {}
+        ates, snippet_len = [], None
+        for chain in chains:
+            rows = frames.iloc[chain]
+            images = [load_image(frames_dir / p, tuple(size)) for p in rows["image"]]
+            pred = _predict(net, images, device)
+            t_world = torch.from_numpy(np.stack([pose_matrix(p) for p in rows["T_world_cam"]]))
+            gt = relative_pose(t_world[:-1], t_world[1:]).double()
+            for k, v in pose_errors(pred, gt).items():
+                per_pair.setdefault(k, []).append(v)
+            n = min(ATE_SNIPPET_FRAMES, len(chain))
+            if n >= MIN_ATE_FRAMES:
+                snippet_len = n if snippet_len is None else min(snippet_len, n)
+                ates += [snippet_ate(pred[i : i + n - 1], gt[i : i + n - 1]) for i in range(len(chain) - n + 1)]
+        row = {}
+        for k in POSE_METRICS:
+            values = torch.cat(per_pair[k])
+            values = values[~values.isnan()]
+            row[k] = float(values.mean()) if values.numel() else None
+        row["step_m"] = float(torch.cat(per_pair["step_m"]).mean())
+        row["pairs"] = int(sum(v.numel() for v in per_pair["step_m"]))
+        row["ate_mean"] = float(np.mean(ates)) if ates else None
+        row["ate_std"] = float(np.std(ates)) if ates else None
+        row["ate_snippet_frames"] = snippet_len
+        row["snippets"] = len(ates)
+        out[keys.get(condition, condition)] = row
+    return {k: out[k] for k in keys.values() if k in out}
