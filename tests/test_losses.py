@@ -203,3 +203,18 @@ def test_velocity_loss_hand_computed_and_ignores_missing_targets():
     assert torch.allclose(translation.grad[0], torch.tensor([0.6, 0.0, 0.8]) / 2)
     none = velocity_loss(translation, torch.full((3,), float("nan")))
     assert none == 0 and none.requires_grad
+
+
+def test_ssim_local_mean_is_the_reflection_padded_3x3_average():
+    """The shifted-slice sums equal Monodepth2's AvgPool2d(3, 1)(ReflectionPad2d(1)(x)), and a hand case."""
+    import torch.nn.functional as F
+
+    from pipeline.losses.photometric import _local_mean
+
+    x = torch.rand(2, 3, 7, 11, generator=torch.Generator().manual_seed(0))
+    reference = F.avg_pool2d(F.pad(x, (1, 1, 1, 1), mode="reflect"), 3, stride=1)
+    assert torch.allclose(_local_mean(x), reference, atol=1e-6)
+    ramp = torch.arange(9.0).reshape(1, 1, 3, 3)  # rows 0 1 2 / 3 4 5 / 6 7 8
+    # corner (0, 0): reflection gives the window rows (4 3 4 / 1 0 1 / 4 3 4) -> mean 24 / 9
+    assert float(_local_mean(ramp)[0, 0, 0, 0]) == pytest.approx(24.0 / 9.0)
+    assert float(_local_mean(ramp)[0, 0, 1, 1]) == pytest.approx(4.0)

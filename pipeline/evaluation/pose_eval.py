@@ -28,7 +28,7 @@ from pipeline.config import PoseConfig, build
 from pipeline.data.manifest import pose_matrix, read_frames
 from pipeline.evaluation.inference import load_image
 from pipeline.evaluation.testset import CONDITION_KEYS, FRAMES_FILE
-from pipeline.geometry.pose_errors import pose_errors, snippet_ate
+from pipeline.geometry.pose_errors import mean_errors, pose_errors, snippet_ate
 from pipeline.geometry.warp import relative_pose, transformation_from_parameters
 from pipeline.models.checkpoint import load_state, read_model
 from pipeline.models.pose import PoseNet
@@ -39,8 +39,6 @@ CHAIN_GAP_FACTOR = 1.5
 ATE_SNIPPET_FRAMES = 5
 #: the shortest chain that still gives a snippet ATE (two steps)
 MIN_ATE_FRAMES = 3
-POSE_METRICS = ("translation_error_m", "translation_error_pct", "translation_ratio", "translation_cosine",
-                "rotation_error_deg")
 
 
 def load_pose_model(path: str | Path) -> Optional[tuple[PoseNet, list[int]]]:
@@ -104,7 +102,7 @@ def evaluate_pose(
     net = net.to(device).eval()
     out = {}
     for condition, chains in pose_test_chains(frames).items():
-        per_pair: dict[str, list[torch.Tensor]] = {}
+        per_pair: list[dict[str, torch.Tensor]] = []
         ates, snippet_len = [], None
         for chain in chains:
             rows = frames.iloc[chain]
@@ -112,19 +110,15 @@ def evaluate_pose(
             pred = _predict(net, images, device)
             t_world = torch.from_numpy(np.stack([pose_matrix(p) for p in rows["T_world_cam"]]))
             gt = relative_pose(t_world[:-1], t_world[1:]).double()
-            for k, v in pose_errors(pred, gt).items():
-                per_pair.setdefault(k, []).append(v)
+            per_pair.append(pose_errors(pred, gt))
             n = min(ATE_SNIPPET_FRAMES, len(chain))
             if n >= MIN_ATE_FRAMES:
                 snippet_len = n if snippet_len is None else min(snippet_len, n)
                 ates += [snippet_ate(pred[i : i + n - 1], gt[i : i + n - 1]) for i in range(len(chain) - n + 1)]
-        row = {}
-        for k in POSE_METRICS:
-            values = torch.cat(per_pair[k])
-            values = values[~values.isnan()]
-            row[k] = float(values.mean()) if values.numel() else None
-        row["step_m"] = float(torch.cat(per_pair["step_m"]).mean())
-        row["pairs"] = int(sum(v.numel() for v in per_pair["step_m"]))
+        row: dict = mean_errors(per_pair)
+        steps = torch.cat([e["step_m"] for e in per_pair])
+        row["step_m"] = float(steps.mean())
+        row["pairs"] = int(steps.numel())
         row["ate_mean"] = float(np.mean(ates)) if ates else None
         row["ate_std"] = float(np.std(ates)) if ates else None
         row["ate_snippet_frames"] = snippet_len

@@ -23,6 +23,9 @@ import torch
 
 #: pairs with a true step below this (m) are left out of the percentage and ratio (a standing vehicle)
 MIN_STEP_M = 1e-3
+#: the per-pair errors of :func:`pose_errors` that are reported (``step_m`` is the reference, not an error)
+ERROR_KEYS = ("translation_error_m", "translation_error_pct", "translation_ratio", "translation_cosine",
+              "rotation_error_deg")
 
 
 def pose_errors(pred: torch.Tensor, gt: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -46,6 +49,17 @@ def pose_errors(pred: torch.Tensor, gt: torch.Tensor) -> dict[str, torch.Tensor]
         "rotation_error_deg": torch.rad2deg(torch.arccos(cos_angle)),
         "step_m": step,
     }
+
+
+def mean_errors(errors: list[dict[str, torch.Tensor]]) -> dict[str, float | None]:
+    """Mean of each :data:`ERROR_KEYS` entry over several :func:`pose_errors` results, NaNs (pairs of a
+    standing vehicle) left out; None where nothing is left."""
+    out: dict[str, float | None] = {}
+    for key in ERROR_KEYS:
+        values = torch.cat([e[key] for e in errors])
+        values = values[~values.isnan()]
+        out[key] = float(values.mean()) if values.numel() else None
+    return out
 
 
 def snippet_positions(relative: torch.Tensor) -> torch.Tensor:

@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F
 
 from pipeline.config import LossConfig, ModelConfig
-from pipeline.geometry.pose_errors import pose_errors
+from pipeline.geometry.pose_errors import mean_errors, pose_errors
 from pipeline.geometry.warp import disp_to_depth, relative_pose, transformation_from_parameters, warp
 from pipeline.losses import (
     edge_aware_smoothness,
@@ -41,8 +41,6 @@ DIAGNOSTIC_GROUPS = ("pose", "depth", "automask")
 #: the depth head's sigmoid counts as saturated beyond these: s(1 - s) < 1 % of its maximum 1/4 (with
 #: depth in [0.1, 100] m: nearer than 0.1003 m or farther than ~36 m)
 SIGMOID_SATURATED = (0.0025, 0.9975)
-POSE_DIAGNOSTICS = ("translation_error_m", "translation_error_pct", "translation_ratio", "translation_cosine",
-                    "rotation_error_deg")
 
 
 @dataclass
@@ -140,13 +138,7 @@ def learned_pose_diagnostics(poses: dict[int, torch.Tensor], t_world: torch.Tens
     dvclive: does pose learn?). Translation errors are in the model's units (metres only with velocity)."""
     with torch.no_grad():
         errs = [pose_errors(poses[s].detach(), relative_pose(t_world[:, 0], t_world[:, s])) for s in SOURCES]
-    out = {}
-    for key in POSE_DIAGNOSTICS:
-        values = torch.cat([e[key] for e in errs])
-        values = values[~values.isnan()]
-        if values.numel():
-            out[f"pose/{key}"] = float(values.mean())
-    return out
+    return {f"pose/{k}": v for k, v in mean_errors(errs).items() if v is not None}
 
 
 def depth_diagnostics(disp: torch.Tensor, depth: torch.Tensor, automask: torch.Tensor | None) -> dict[str, float]:
