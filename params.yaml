@@ -191,6 +191,10 @@ loss:
   automask: true
   min_reprojection: true
   sd_norm: mse                        # Eq. 9 as the per-pixel mean squared error (mse | l1)
+  sd_mean_normalised: false           # true: each branch's 1/D over its own image mean first (a scale-free L_sd;
+                                      # alone it does not stop the learned-pose collapse: bench_selfsup.md R8)
+  sd_teacher: self                    # easy-branch net: self (the paper: the depth net, no grad) | ema (mean
+  sd_teacher_decay: 0.99              # teacher: a moving average of it; stable with learned poses, issue 11)
 
 train:
   seed: 0

@@ -218,3 +218,22 @@ def test_ssim_local_mean_is_the_reflection_padded_3x3_average():
     # corner (0, 0): reflection gives the window rows (4 3 4 / 1 0 1 / 4 3 4) -> mean 24 / 9
     assert float(_local_mean(ramp)[0, 0, 0, 0]) == pytest.approx(24.0 / 9.0)
     assert float(_local_mean(ramp)[0, 0, 1, 1]) == pytest.approx(4.0)
+
+
+def test_mean_normalised_self_distillation_ignores_a_global_scale():
+    easy = _image(21, (B, 1, H, W)) + 0.1
+    hard = (easy * (1 + 0.2 * _image(22, (B, 1, H, W)))).requires_grad_()
+    translated = torch.tensor([True, True])
+    plain = self_distillation_loss(hard, easy, translated)
+    normalised = self_distillation_loss(hard, easy, translated, mean_normalised=True)
+    # the plain loss grows as the square of the disparity scale; the normalised one does not move
+    assert torch.isclose(self_distillation_loss(hard * 3, easy * 3, translated), 9 * plain, rtol=1e-5)
+    for k_hard, k_easy in ((3.0, 3.0), (0.2, 1.0), (1.0, 7.0)):
+        scaled = self_distillation_loss(hard * k_hard, easy * k_easy, translated, mean_normalised=True)
+        assert torch.isclose(scaled, normalised, rtol=1e-5)
+    # hand-computed: one 1x2 map [1, 3] against [2, 2] -> [0.5, 1.5] vs [1, 1] -> MSE 0.25
+    h, e = torch.tensor([[[[1.0, 3.0]]]]), torch.tensor([[[[2.0, 2.0]]]])
+    assert torch.isclose(self_distillation_loss(h, e, torch.tensor([True]), mean_normalised=True), torch.tensor(0.25))
+    # no gradient along the hard branch's own scale: d/dk L(k * hard) = <grad, hard> = 0
+    normalised.backward()
+    assert abs(float((hard.grad * hard.detach()).sum())) < 1e-6 * float(hard.grad.abs().sum())

@@ -10,7 +10,13 @@ import pytest
 import torch
 
 from pipeline.evaluation.pose_eval import pose_test_chains as chains_of
-from pipeline.geometry.pose_errors import pose_errors, snippet_ate, snippet_positions
+from pipeline.geometry.pose_errors import (
+    pose_errors,
+    scale_translation,
+    snippet_ate,
+    snippet_positions,
+    translation_alignment,
+)
 
 
 def _pose(yaw_deg=0.0, t=(0.0, 0.0, 0.0)) -> torch.Tensor:
@@ -49,6 +55,24 @@ def _forward_chain(steps: list[tuple[float, float, float]]) -> torch.Tensor:
         nxt[:3, 3] += torch.tensor(s, dtype=torch.float64)
         world.append(nxt)
     return torch.stack([torch.linalg.inv(b) @ a for a, b in zip(world[:-1], world[1:])])
+
+
+def test_translation_alignment_recovers_a_global_scale_and_keeps_relative_errors():
+    gt = torch.stack([_pose(1, (0, 0, -1.0)), _pose(0, (0, 0, -2.0)), _pose(-1, (0.1, 0, -0.5))])
+    # a scale-free model: the right motion in units 4x smaller -> scale 4, no error once aligned
+    pred = scale_translation(gt, 0.25)
+    assert translation_alignment(pred, gt) == pytest.approx(4.0)
+    assert pose_errors(scale_translation(pred, 4.0), gt)["translation_error_m"].max() < 1e-12
+    assert torch.equal(scale_translation(pred, 4.0)[:, :3, :3], gt[:, :3, :3])
+    # hand-computed: steps 1 and 2 m predicted as 1 and 1 units -> s = (1 + 2) / (1 + 1) = 1.5; aligned
+    # errors |1.5 - 1| = 0.5 (50 %) and |1.5 - 2| = 0.5 (25 %)
+    gt2 = torch.stack([_pose(0, (0, 0, -1.0)), _pose(0, (0, 0, -2.0))])
+    pred2 = torch.stack([_pose(0, (0, 0, -1.0)), _pose(0, (0, 0, -1.0))])
+    s = translation_alignment(pred2, gt2)
+    assert s == pytest.approx(1.5)
+    e = pose_errors(scale_translation(pred2, s), gt2)
+    assert e["translation_error_pct"].tolist() == pytest.approx([50.0, 25.0])
+    assert translation_alignment(scale_translation(pred2, 0.0), gt2) == 0.0
 
 
 def test_snippet_positions_follow_the_camera():

@@ -245,9 +245,22 @@ def test_a_finished_checkpoint_of_other_params_is_not_resumed(runner, tiny_robot
     assert result.exit_code == 0 and "starting afresh" in result.output
 
 
-def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(tiny_robotcar, first_run, tmp_path):
-    """Kill the stage (SIGKILL) after its 2nd checkpoint, re-run it: final weights equal first_run's."""
-    args = [sys.executable, "-m", "stages", *_train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt")]
+@pytest.mark.parametrize("teacher", ["self", "ema"])
+def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(runner, tiny_robotcar, first_run, tmp_path, teacher):
+    """Kill the stage (SIGKILL) after its 2nd checkpoint, re-run it: final weights equal an uninterrupted
+    run's (first_run's; with the EMA teacher of L_sd, whose state the checkpoint must carry, a fresh one)."""
+    extra = ("--set", f"loss.sd_teacher={teacher}")
+    reference_out = first_run / "out"
+    if teacher != "self":
+        from stages.cli import app
+
+        reference_out = tmp_path / "reference"
+        result = runner.invoke(app, _train_args(tiny_robotcar, reference_out, tmp_path / "ref_ckpt", *extra))
+        assert result.exit_code == 0, result.output
+        ckpt_state = _state(tmp_path / "ref_ckpt" / "last.pt")
+        assert ckpt_state["teacher"] is not None
+        assert not _same_weights(ckpt_state["teacher"], ckpt_state["depth"])  # it lags the student
+    args = [sys.executable, "-m", "stages", *_train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt", *extra)]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     ckpt = tmp_path / "ckpt" / "last.pt"
@@ -267,7 +280,7 @@ def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(tiny_robotcar, 
     done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "resuming from" in done.stdout + done.stderr
-    resumed, reference = _state(tmp_path / "out" / "model.pt"), _state(first_run / "out" / "model.pt")
+    resumed, reference = _state(tmp_path / "out" / "model.pt"), _state(reference_out / "model.pt")
     assert _same_weights(resumed["depth"], reference["depth"])
 
 
@@ -377,6 +390,8 @@ def test_learned_pose_trains_end_to_end_and_evaluate_scores_the_pose_net(runner,
     assert set(pose) == {"day", "night"}
     for row in pose.values():
         assert row["pairs"] >= 2 and row["step_m"] > 0.1
-        assert all(np.isfinite(row[k]) for k in ("translation_error_pct", "translation_ratio", "rotation_error_deg"))
+        assert all(np.isfinite(row[k]) for k in ("translation_error_pct", "translation_ratio", "rotation_error_deg",
+                                                 "alignment_scale", "aligned_translation_error_pct"))
+        assert row["alignment_scale"] > 0
         assert row["ate_snippet_frames"] == 3 and row["snippets"] >= 1  # the tiny test chunk has 3 frames
     assert "## Pose" in report.read_text()

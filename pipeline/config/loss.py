@@ -18,10 +18,22 @@ class LossConfig:
     automask: bool = True  # Monodepth2 auto-masking of static pixels
     min_reprojection: bool = True  # per-pixel minimum over sources (Eq. 1); false: average
     sd_norm: Literal["mse", "l1"] = "mse"  # Eq. 9 ||1/D^h - 1/D^e||_2 read as the per-pixel mean squared error
+    # Divide each branch's disparity by its own per-image mean before Eq. 9 (as the smoothness term does,
+    # Monodepth2): L_sd then has no gradient along the global depth scale, which learned poses leave free
+    # (alone not enough to keep the learned-pose regime from collapsing: reports/bench_selfsup.md, R8).
+    sd_mean_normalised: bool = False
+    # The easy branch's network (pipeline/train/teacher.py): self = the depth net itself (the paper); ema = an
+    # exponential moving average of it with this decay (stable with learned poses, issue 11)
+    sd_teacher: Literal["self", "ema"] = "self"
+    sd_teacher_decay: float = 0.99
 
     def __post_init__(self) -> None:
         for name in ("photometric_weight", "sd_weight", "smoothness_weight", "velocity_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"loss.{name} must be >= 0, got {getattr(self, name)}")
+        if self.sd_teacher not in ("self", "ema"):
+            raise ConfigError(f"loss.sd_teacher must be 'self' or 'ema', got {self.sd_teacher!r}")
+        if not 0 <= self.sd_teacher_decay < 1:
+            raise ConfigError(f"loss.sd_teacher_decay must be in [0, 1), got {self.sd_teacher_decay}")
         if not 0 <= self.ssim_alpha <= 1:
             raise ConfigError(f"loss.ssim_alpha must be in [0, 1], got {self.ssim_alpha}")

@@ -12,6 +12,13 @@ step), rotation error (degrees), predicted / true translation ratio, direction c
 snippet ATE (``evaluate_pose.py``: 5-frame snippets, each scale-aligned): mean and std over all snippets
 of ``ATE_SNIPPET_FRAMES`` consecutive frames; chains shorter than that (nuScenes' 3-frame chains) are
 scored with their own length, recorded as ``ate_snippet_frames``.
+
+A model trained without a metric signal (median-scaled, no velocity) predicts translations in its own
+units, so the raw errors above compare units, not motion. Every condition therefore also gets
+``alignment_scale`` (one least-squares factor over all its pairs, :func:`translation_alignment`) and the
+translation errors of the poses rescaled by it (``aligned_translation_error_m`` / ``_pct`` /
+``aligned_translation_ratio``): the figures to read for such a model. For a metric model the raw ones
+are the figures, and an alignment scale near 1 confirms the metric scale.
 """
 
 from __future__ import annotations
@@ -28,7 +35,13 @@ from pipeline.config import PoseConfig, build
 from pipeline.data.manifest import pose_matrix, read_frames
 from pipeline.evaluation.inference import load_image
 from pipeline.evaluation.testset import CONDITION_KEYS, FRAMES_FILE
-from pipeline.geometry.pose_errors import mean_errors, pose_errors, snippet_ate
+from pipeline.geometry.pose_errors import (
+    mean_errors,
+    pose_errors,
+    scale_translation,
+    snippet_ate,
+    translation_alignment,
+)
 from pipeline.geometry.warp import relative_pose, transformation_from_parameters
 from pipeline.models.checkpoint import load_state, read_model
 from pipeline.models.pose import PoseNet
@@ -37,6 +50,8 @@ from pipeline.models.pose import PoseNet
 CHAIN_GAP_FACTOR = 1.5
 #: Monodepth2's evaluate_pose.py snippet length
 ATE_SNIPPET_FRAMES = 5
+#: errors also reported after the per-condition translation alignment (module docstring)
+ALIGNED_KEYS = ("translation_error_m", "translation_error_pct", "translation_ratio")
 #: the shortest chain that still gives a snippet ATE (two steps)
 MIN_ATE_FRAMES = 3
 
@@ -103,6 +118,7 @@ def evaluate_pose(
     out = {}
     for condition, chains in pose_test_chains(frames).items():
         per_pair: list[dict[str, torch.Tensor]] = []
+        preds, gts = [], []
         ates, snippet_len = [], None
         for chain in chains:
             rows = frames.iloc[chain]
@@ -111,6 +127,8 @@ def evaluate_pose(
             t_world = torch.from_numpy(np.stack([pose_matrix(p) for p in rows["T_world_cam"]]))
             gt = relative_pose(t_world[:-1], t_world[1:]).double()
             per_pair.append(pose_errors(pred, gt))
+            preds.append(pred)
+            gts.append(gt)
             n = min(ATE_SNIPPET_FRAMES, len(chain))
             if n >= MIN_ATE_FRAMES:
                 snippet_len = n if snippet_len is None else min(snippet_len, n)
@@ -118,6 +136,12 @@ def evaluate_pose(
         row: dict = mean_errors(per_pair)
         steps = torch.cat([e["step_m"] for e in per_pair])
         row["step_m"] = float(steps.mean())
+        pred_all, gt_all = torch.cat(preds), torch.cat(gts)
+        scale = translation_alignment(pred_all, gt_all)
+        aligned = mean_errors([pose_errors(scale_translation(pred_all, scale), gt_all)])
+        row["alignment_scale"] = scale
+        for key in ALIGNED_KEYS:
+            row[f"aligned_{key}"] = aligned[key]
         row["pairs"] = int(steps.numel())
         row["ate_mean"] = float(np.mean(ates)) if ates else None
         row["ate_std"] = float(np.std(ates)) if ates else None

@@ -184,15 +184,20 @@ def _pose_table(result: EvaluationResult) -> list[str]:
     if not result.pose:
         return []
     header = ["Condition", "Pairs", "Mean step (m)", "t error (model units)", "t error (% of step)",
-              "|t| pred / true", "t direction cosine", "R error (deg)", "ATE mean ± std", "ATE snippet frames"]
+              "|t| pred / true", "Alignment scale", "Aligned t error (% of step)", "t direction cosine",
+              "R error (deg)", "ATE mean ± std", "ATE snippet frames"]
     rows = []
     for c, r in result.pose.items():
         ate = "–" if r["ate_mean"] is None else f"{r['ate_mean']:.4f} ± {r['ate_std']:.4f}"
         rows.append([BLOCK_TITLE.get(c, c), str(r["pairs"]), _fmt(r["step_m"]), _fmt(r["translation_error_m"]),
-                     _fmt(r["translation_error_pct"]), _fmt(r["translation_ratio"]), _fmt(r["translation_cosine"]),
+                     _fmt(r["translation_error_pct"]), _fmt(r["translation_ratio"]), _fmt(r.get("alignment_scale")),
+                     _fmt(r.get("aligned_translation_error_pct")), _fmt(r["translation_cosine"]),
                      _fmt(r["rotation_error_deg"]), ate, str(r["ate_snippet_frames"] or "–")])
     return ["## Pose (learned pose net vs the dataset poses, consecutive test frames)", "",
-            "ATE: Monodepth2's evaluate_pose.py protocol (snippets scale-aligned to the reference).", "",
+            "Raw errors compare the model's units with metres: read them for a metric model (velocity or GT "
+            "scale). Aligned: the translations times one least-squares scale per condition (the figures for a "
+            "median-scaled model). ATE: Monodepth2's evaluate_pose.py protocol (snippets scale-aligned to the "
+            "reference).", "",
             *_table(header, rows), ""]
 
 

@@ -13,6 +13,11 @@ Relative poses are ``T_b_a`` (4x4, points of frame a into frame b). Per pair:
 of the snippet's first frame, the prediction shifted to start at the reference's first position and scaled
 by the least-squares factor ``sum(gt * pred) / sum(pred^2)``; the error is ``sqrt(sum(residual^2)) / n``
 over the n positions (that protocol's normalisation, not a root-mean-square).
+
+:func:`translation_alignment` is the one least-squares factor ``sum(t_gt . t_pred) / sum(|t_pred|^2)``
+over many pairs (a whole test sequence): a scale-free (median-scaled) model's translations in its own
+units times this factor are in metres, so the errors of the rescaled poses say whether the *relative*
+step lengths and directions are right, as median scaling does for depth.
 """
 
 from __future__ import annotations
@@ -59,6 +64,21 @@ def mean_errors(errors: list[dict[str, torch.Tensor]]) -> dict[str, float | None
         values = torch.cat([e[key] for e in errors])
         values = values[~values.isnan()]
         out[key] = float(values.mean()) if values.numel() else None
+    return out
+
+
+def translation_alignment(pred: torch.Tensor, gt: torch.Tensor) -> float:
+    """Least-squares scale (module docstring) of predicted relative poses ``(N, 4, 4)`` onto reference
+    ones; 0.0 when every predicted translation is zero."""
+    t_pred, t_gt = pred.double()[..., :3, 3], gt.double()[..., :3, 3]
+    denom = float((t_pred**2).sum())
+    return float((t_pred * t_gt).sum()) / denom if denom > 0 else 0.0
+
+
+def scale_translation(relative: torch.Tensor, scale: float) -> torch.Tensor:
+    """Relative poses ``(N, 4, 4)`` with their translations multiplied by ``scale`` (rotations kept)."""
+    out = relative.clone()
+    out[..., :3, 3] = out[..., :3, 3] * scale
     return out
 
 

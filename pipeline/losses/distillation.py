@@ -7,10 +7,15 @@ from typing import Literal
 import torch
 
 from pipeline.losses._precision import upcast
+from pipeline.losses.smoothness import MEAN_NORM_EPS
 
 
 def self_distillation_loss(
-    disp_hard: torch.Tensor, disp_easy: torch.Tensor, translated: torch.Tensor, norm: Literal["mse", "l1"] = "mse"
+    disp_hard: torch.Tensor,
+    disp_easy: torch.Tensor,
+    translated: torch.Tensor,
+    norm: Literal["mse", "l1"] = "mse",
+    mean_normalised: bool = False,
 ) -> torch.Tensor:
     """``L_sd = || 1/D^h_t - 1/D^e_t ||`` on the samples whose hard image was translated (Eq. 9), a scalar.
 
@@ -20,6 +25,13 @@ def self_distillation_loss(
 
     * ``norm``: Eq. 9's ``||.||_2`` is read as the per-pixel mean squared error (``"mse"``, config
       ``loss.sd_norm``); ``"l1"`` takes the mean absolute difference instead.
+    * ``mean_normalised`` (config ``loss.sd_mean_normalised``): each map is first divided by its own
+      per-image mean (``d / (mean_{H,W} d + 1e-7)``, the normalisation of the smoothness term). The loss is
+      then invariant to a global rescaling of either branch, so it cannot drive the free scale of a
+      learned-pose run (Eq. 9 itself grows as 1/D^2 there); with GT poses the scale is fixed and the two
+      read alike up to a per-image factor. It does not by itself stop the learned-pose collapse of issue 11
+      (reports/bench_selfsup.md, R8: the finest head saturates far instead of near); see
+      :mod:`pipeline.train.teacher` for the cause.
     * The easy branch is only a reference: ``disp_easy`` is detached here (and the trainer computes it
       under ``torch.no_grad``, "the easy branch ... does not require gradient computation").
     * ``translated`` ``(B,)`` bool marks ``h = d->x``; the loss is the mean over those samples only (each
@@ -32,6 +44,10 @@ def self_distillation_loss(
     translated = torch.as_tensor(translated, dtype=torch.bool, device=hard.device).reshape(-1)
     if not translated.any():
         return hard.sum() * 0
-    diff = hard[translated] - easy[translated]
+    hard, easy = hard[translated], easy[translated]
+    if mean_normalised:
+        hard = hard / (hard.mean((2, 3), keepdim=True) + MEAN_NORM_EPS)
+        easy = easy / (easy.mean((2, 3), keepdim=True) + MEAN_NORM_EPS)
+    diff = hard - easy
     per_pixel = diff * diff if norm == "mse" else diff.abs()
     return per_pixel.flatten(1).mean(1).mean()

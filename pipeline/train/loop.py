@@ -43,6 +43,7 @@ from pipeline.train.state import (
     set_rng_state,
 )
 from pipeline.train.step import DIAGNOSTIC_GROUPS, training_losses
+from pipeline.train.teacher import make_teacher, update_teacher
 from pipeline.utils.atomic import atomic_write_text
 from pipeline.utils.device import resolve_device
 from pipeline.utils.hashing import stable_seed, stable_token
@@ -181,6 +182,10 @@ def run_training(
     channels_last = device.type == "cuda" and cfg.amp
     if channels_last:
         depth = to_channels_last(depth)
+    # the easy branch of L_sd: the depth net itself (the paper) or its moving average (pipeline/train/teacher.py)
+    teacher = make_teacher(depth) if params.loss.sd_teacher == "ema" and params.loss.sd_weight > 0 else None
+    if teacher is not None and state is not None:
+        load_state(teacher, state["teacher"], f"{ckpt_path} (teacher)")
     depth_train, pose_train = depth, pose
     if info.enabled:
         from torch.nn.parallel import DistributedDataParallel as DDP
@@ -202,6 +207,7 @@ def run_training(
             "fingerprint": fingerprint, "step": step, "depth": depth.state_dict(),
             "pose": pose.state_dict() if pose is not None else None, "optimizer": optimizer.state_dict(),
             "scheduler": scheduler.state_dict(), "rng": rng_state(), "history": history, "params": sections,
+            "teacher": teacher.state_dict() if teacher is not None else None,
         }, ckpt_path)
 
     live = _open_live(out, resume=state is not None) if info.is_main else None
@@ -225,10 +231,12 @@ def run_training(
             gen = torch.Generator(device=device).manual_seed(stable_seed(cfg.seed, "noise", step, info.rank))
             with autocast:
                 outs = training_losses(batch, depth_train, pose_train, params.model, params.loss,
-                                       params.pose.source, gen, easy_net=depth)
+                                       params.pose.source, gen, easy_net=teacher if teacher is not None else depth)
             optimizer.zero_grad(set_to_none=True)
             outs.loss.backward()
             optimizer.step()
+            if teacher is not None:
+                update_teacher(teacher, depth, params.loss.sd_teacher_decay)
             step += 1
             images += batch["hard"].shape[0] * info.world
             if not math.isfinite(outs.logs["total"]):

@@ -118,7 +118,9 @@ def training_losses(
         if use_sd:
             scaled_h, _ = disp_to_depth(disp, model_cfg.min_depth, model_cfg.max_depth)
             scaled_e, _ = disp_to_depth(easy_disps[s].float(), model_cfg.min_depth, model_cfg.max_depth)
-            sd = self_distillation_loss(scaled_h, scaled_e, translated, loss_cfg.sd_norm)
+            sd = self_distillation_loss(
+                scaled_h, scaled_e, translated, loss_cfg.sd_norm, mean_normalised=loss_cfg.sd_mean_normalised
+            )
             term = term + loss_cfg.sd_weight * sd
             logs[f"distillation/{s}"] = float(sd.detach())
         total = total + term
