@@ -187,6 +187,8 @@ loss:
   sd_weight: 4.0                      # lambda_sd; 0 = no self-distillation (Table 3)
   smoothness_weight: 0.001            # lambda_smooth (/ 2^s per scale)
   velocity_weight: 0.0                # weak velocity supervision (the paper's "v" rows); 0 = off
+  velocity_start_step: 0              # the velocity term joins the loss at this step (from scratch, a term on at
+                                      # step 0 fixes |t| before the direction forms: bench_selfsup.md uses 150)
   ssim_alpha: 0.85
   automask: true
   min_reprojection: true

@@ -4,7 +4,8 @@
 
 RUN_OUT_DIR is a `promptmono train --out` folder (it holds dvclive/plots/metrics/{pose,depth,automask,loss}).
 One panel per diagnostic: |t| predicted / true, translation direction cosine, rotation error, median depth,
-the share of pixels the auto-mask keeps and the photometric loss at scale 0. Also writes the last value
+the share of pixels the auto-mask keeps, the photometric loss and L_sd at scale 0, the shares of scale-0
+pixels whose sigmoid is saturated at either bound, and the velocity term. Also writes the last value
 of every curve as JSON beside the PNG.
 """
 
@@ -27,6 +28,10 @@ PANELS = (
     ("depth/median", "median depth (model units)", "log"),
     ("automask/reprojection_fraction", "share of pixels the auto-mask keeps", "linear"),
     ("loss/photometric/0", "photometric loss, scale 0", "linear"),
+    ("loss/distillation/0", "L_sd, scale 0 (absent: L_sd off)", "log"),
+    ("depth/saturated_far", "share of scale-0 pixels saturated far", "linear"),
+    ("depth/saturated_near", "share of scale-0 pixels saturated near", "linear"),
+    ("loss/velocity", "velocity term (absent: off)", "log"),
 )
 
 
@@ -44,7 +49,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     runs = [(r.split("=", 1)[0], Path(r.split("=", 1)[1])) for r in args.runs]
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
+    fig, axes = plt.subplots(2, 5, figsize=(24, 7.5))
     last: dict[str, dict[str, float]] = {}
     for ax, (key, title, scale) in zip(axes.ravel(), PANELS):
         for label, run in runs:

@@ -158,6 +158,28 @@ def test_easy_branch_gets_no_gradient_and_sd_is_zero_for_identical_views(tiny_ro
     assert np.isfinite(out.logs["total"])
 
 
+def test_velocity_term_joins_the_loss_at_its_start_step(tiny_robotcar):
+    from pipeline.config import PoseConfig
+    from pipeline.models.depth_net import DepthNet
+    from pipeline.models.pose import PoseNet
+    from pipeline.train.step import training_losses
+
+    torch.manual_seed(0)
+    net, pose = DepthNet(ModelConfig(gcpa=False)), PoseNet(PoseConfig(identity_init=False))
+    batch = _batch(tiny_robotcar, ("identity", "identity"))
+    on = LossConfig(velocity_weight=0.5, velocity_start_step=5)
+    off = LossConfig(velocity_weight=0.0)
+
+    def total(cfg, step):
+        gen = torch.Generator().manual_seed(0)
+        return training_losses(batch, net, pose, ModelConfig(gcpa=False), cfg, "learned", gen, step=step).logs
+
+    before, at, without = total(on, 4), total(on, 5), total(off, 5)
+    assert before["velocity"] == pytest.approx(at["velocity"]) and at["velocity"] > 0  # logged either way
+    assert before["total"] == pytest.approx(without["total"], rel=1e-6)
+    assert at["total"] == pytest.approx(without["total"] + 0.5 * at["velocity"], rel=1e-6)
+
+
 def test_velocity_term_pulls_the_learned_translation_towards_the_ego_motion(tiny_robotcar):
     from pipeline.config import PoseConfig
     from pipeline.models.depth_net import DepthNet

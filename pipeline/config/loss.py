@@ -14,6 +14,7 @@ class LossConfig:
     sd_weight: float = 4.0  # lambda_sd: self-distillation (Eq. 9); 0 switches L_sd off (Table 3)
     smoothness_weight: float = 0.001  # lambda_smooth, divided by 2^s per scale as in Monodepth2
     velocity_weight: float = 0.0  # weak velocity supervision (the paper's "v" rows); 0 = off
+    velocity_start_step: int = 0  # the velocity term joins the loss at this step (0: from the start)
     ssim_alpha: float = 0.85  # alpha of pe (Eq. 2)
     automask: bool = True  # Monodepth2 auto-masking of static pixels
     min_reprojection: bool = True  # per-pixel minimum over sources (Eq. 1); false: average
@@ -31,6 +32,8 @@ class LossConfig:
         for name in ("photometric_weight", "sd_weight", "smoothness_weight", "velocity_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"loss.{name} must be >= 0, got {getattr(self, name)}")
+        if self.velocity_start_step < 0:
+            raise ConfigError(f"loss.velocity_start_step must be >= 0, got {self.velocity_start_step}")
         if self.sd_teacher not in ("self", "ema"):
             raise ConfigError(f"loss.sd_teacher must be 'self' or 'ema', got {self.sd_teacher!r}")
         if not 0 <= self.sd_teacher_decay < 1:

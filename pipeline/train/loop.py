@@ -231,7 +231,8 @@ def run_training(
             gen = torch.Generator(device=device).manual_seed(stable_seed(cfg.seed, "noise", step, info.rank))
             with autocast:
                 outs = training_losses(batch, depth_train, pose_train, params.model, params.loss,
-                                       params.pose.source, gen, easy_net=teacher if teacher is not None else depth)
+                                       params.pose.source, gen, easy_net=teacher if teacher is not None else depth,
+                                       step=step)
             optimizer.zero_grad(set_to_none=True)
             outs.loss.backward()
             optimizer.step()
