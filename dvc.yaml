@@ -25,7 +25,7 @@ stages:
       - synth.profile
       - synth.world
       - synth.drive
-      - synth.profiles
+      - synth.profiles.${synth.profile}
     outs:
       - data/raw/synthetic
     metrics:
@@ -288,6 +288,7 @@ stages:
         - data/interim/${item}/images
         - data/interim/${item}/gt
         - pipeline/evaluation/__init__.py
+        - pipeline/evaluation/bootstrap.py
         - pipeline/evaluation/evaluate.py
         - pipeline/evaluation/inference.py
         - pipeline/evaluation/metrics.py
@@ -313,6 +314,7 @@ stages:
         - pipeline/data/robotcar/groundtruth.py
         - pipeline/data/nuscenes/groundtruth.py
         - pipeline/utils/atomic.py
+        - pipeline/utils/hashing.py
         - pipeline/config/schema.py
         - pipeline/config/loader.py
         - pipeline/config/model.py
@@ -326,6 +328,9 @@ stages:
         - eval.bins_m
         - eval.qualitative_per_condition
         - eval.mean_depth_baseline
+        - eval.confidence
+        - eval.bootstrap_resamples
+        - eval.bootstrap_seed
       outs:
         - reports/${item}.md:
             cache: false

@@ -265,3 +265,6 @@ eval:
   bins_m: [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 65, 70, 75, 80]   # abs_rel-by-distance bin edges
   qualitative_per_condition: 2        # input | prediction | GT rows per condition in the figure
   mean_depth_baseline: true           # also score the leave-one-out per-pixel mean GT depth (and always flat)
+  confidence: 0.95                    # percentile-bootstrap interval of every mean metric (metrics: <cond>.ci.<cap>)
+  bootstrap_resamples: 2000           # resamples of the test images per condition and cap
+  bootstrap_seed: 0                   # with the condition and cap: reruns give the same intervals

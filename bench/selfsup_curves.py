@@ -52,11 +52,11 @@ def main() -> None:
     fig, axes = plt.subplots(2, 5, figsize=(24, 7.5))
     last: dict[str, dict[str, float]] = {}
     for ax, (key, title, scale) in zip(axes.ravel(), PANELS):
-        for label, run in runs:
+        for i, (label, run) in enumerate(runs):
             curve = read_curve(run, key)
             if curve is None:
                 continue
-            ax.plot(*curve, label=label)
+            ax.plot(*curve, label=label, color=f"C{i}")  # one colour per run in every panel
             last.setdefault(label, {})[key] = float(curve[1][-1])
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("step")

@@ -30,8 +30,10 @@ queue t4-gcpa-no-cgpb  -S model.gcpa=true -S model.prompt=gcpa -S model.cgpb=fal
 # Table 1 train-data rows: Monodepth2 on day only / night only (baseline decoder, no L_sd)
 queue t1-md2-day       -S train.data=day   -S model.gcpa=false -S loss.sd_weight=0
 queue t1-md2-night     -S train.data=night -S model.gcpa=false -S loss.sd_weight=0
-# Table 1/2 "v" rows: learned pose with weak velocity supervision
-queue t2-velocity      -S pose.source=learned -S pose.translation_scale=1.0 -S loss.velocity_weight=0.05 \
+# Table 1/2 "v" rows: learned pose with weak velocity supervision, in the configuration that learns from
+# scratch here (reports/bench_selfsup.md: translation scale 0.1, EMA teacher for L_sd, velocity from step 150)
+queue t2-velocity      -S pose.source=learned -S pose.translation_scale=0.1 -S loss.sd_teacher=ema \
+                       -S loss.velocity_weight=0.05 -S loss.velocity_start_step=150 \
                        -S eval.scaling=none   # metric depth: scored without median scaling
 
 dvc exp run --run-all --jobs 1

@@ -21,6 +21,7 @@ def metrics_document(result) -> dict:
                                             "backbone", "size")},
         "protocol": result.protocol,
         "scaling": result.scaling,
+        "intervals": result.intervals,
         **({"pose": result.pose} if result.pose else {}),
     }
 

@@ -7,7 +7,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from stages.common import fail
+from stages.common import ParamsOption, SetOption, fail, load
+
+#: where `evaluate` (dvc.yaml) writes each dataset's per-image metrics, in every experiment's commit
+PER_IMAGE_DEFAULT = "reports/{dataset}_per_image.csv"
 
 
 def report(
@@ -25,6 +28,17 @@ def report(
     show_json: Annotated[
         Optional[Path], typer.Option(help="Read a saved `dvc exp show --json` output instead of running dvc.")
     ] = None,
+    baseline: Annotated[
+        Optional[str],
+        typer.Option(help="Also compare every other experiment with this one, image by image: the paired-"
+                     "bootstrap difference of abs_rel and a1 per condition and cap, marked where its interval "
+                     "excludes 0 (eval.confidence, eval.bootstrap_resamples, eval.bootstrap_seed)."),
+    ] = None,
+    per_image: Annotated[
+        str, typer.Option(help="Per-image metrics CSV of each experiment's commit ({dataset} is replaced).")
+    ] = PER_IMAGE_DEFAULT,
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
 ) -> None:
     """Write one table with a row per experiment: the ablation switches (train.data, model.gcpa,
     model.prompt, model.cgpb, loss.sd_weight, ...) and abs_rel / a1 per dataset, condition and cap,
@@ -52,5 +66,46 @@ def report(
         fail("no experiments found (run `dvc exp run` or experiments/ablations.sh first)")
     text = "# Experiments\n\nFrom `dvc exp show --json`; metrics are this repository's synthetic-world figures " \
            "unless the params point at real data.\n\n" + comparison_markdown(rows)
+    if baseline:
+        text += "\n## Paired comparisons\n\n" + _paired_section(rows, baseline, per_image, load(params, set_).eval,
+                                                               dataset)
     atomic_write_text(out, text)
     typer.echo(text)
+
+
+def _paired_section(rows: list[dict], baseline: str, per_image: str, cfg, datasets: Optional[list[str]]) -> str:
+    """Per dataset: every experiment's per-image table against the baseline's (pipeline/evaluation/paired.py)."""
+    from pipeline.evaluation.experiments import per_image_table
+    from pipeline.evaluation.paired import compare, paired_markdown
+    from pipeline.utils.hashing import stable_seed
+
+    base = next((r for r in rows if r["name"] == baseline), None)
+    if base is None:
+        fail(f"--baseline {baseline!r} is not among the experiments: {sorted(r['name'] for r in rows)}")
+    names = datasets or sorted({p.split("/")[-1][:-5] for r in rows for p in r["metrics"]
+                                if p.startswith("metrics/") and p.count("/") == 1 and p.endswith(".json")})
+    parts = []
+    for ds in names:
+        path = per_image.format(dataset=ds)
+        reference = per_image_table(base["rev"], path)
+        if reference is None:
+            parts.append(f"### {ds}\n\n`{path}` is missing in `{baseline}` ({base['rev']}): nothing to pair.\n")
+            continue
+        paired, skipped = [], []
+        for row in rows:
+            if row["name"] == baseline:
+                continue
+            table = per_image_table(row["rev"], path)
+            if table is None:
+                skipped.append(row["name"])
+                continue
+            try:
+                paired += compare(row["name"], table, reference, cfg.confidence, cfg.bootstrap_resamples,
+                                  stable_seed(cfg.bootstrap_seed, "paired", ds))
+            except ValueError as e:
+                fail(f"{row['name']} vs {baseline}, {path}: {e}")
+        text = paired_markdown(ds, baseline, paired, cfg.confidence)
+        if skipped:
+            text += f"\nNo `{path}` in: {', '.join(skipped)}.\n"
+        parts.append(text)
+    return "\n".join(parts)

@@ -76,7 +76,14 @@ def test_cli_writes_nested_metrics_report_figure_and_csvs(frames, model_file, tm
                 assert set(block[condition][cap]) == set(METRIC_NAMES)
                 assert all(isinstance(v, float) for v in block[condition][cap].values())
                 assert block[condition]["counts"][cap]["images"] == 3
+                # every mean has its bootstrap interval beside it, around it
+                ci = block[condition]["ci"][cap]
+                assert set(ci) == set(METRIC_NAMES)
+                for m in METRIC_NAMES:
+                    assert ci[m][0] - 1e-12 <= block[condition][cap][m] <= ci[m][1] + 1e-12
             assert block[condition]["counts"]["frames"] == 3
+    assert doc["intervals"] == {"method": "percentile bootstrap over test images", "confidence": 0.95,
+                                "resamples": 2000, "seed": 0}
     assert doc["model"]["kind"] == "promptmono" and doc["model"]["prompt_module"] == "gcpa"
     assert doc["model"]["steps"] == 0 and doc["model"]["size"] == list(SIZE)
     assert doc["protocol"] == "robotcar_adds" and doc["scaling"] == "median"
@@ -88,6 +95,14 @@ def test_cli_writes_nested_metrics_report_figure_and_csvs(frames, model_file, tm
     assert set(bins["condition"]) == set(CONDITIONS) and (bins["pixels"] > 0).all()
     per_image = pd.read_csv(out["per-image"], dtype={"frame_id": str})
     assert len(per_image) == 6 * len(CAPS) and set(per_image["cap_m"]) == {40.0, 60.0}
+    # the abs_rel interval is the bootstrap of the per-image rows, and a rerun draws the same one
+    from pipeline.evaluation.bootstrap import mean_intervals
+    from pipeline.utils.hashing import stable_seed
+
+    night = per_image[(per_image["condition"] == "night") & (per_image["cap_m"] == 40.0)].to_dict("records")
+    again = mean_intervals(night, METRIC_NAMES, 0.95, 2000, stable_seed(0, "depth", "night", "40m"))
+    assert again["abs_rel"] == pytest.approx(doc["night"]["ci"]["40m"]["abs_rel"], rel=1e-5)
+    assert "percentile-bootstrap interval" in report
 
 
 def test_cli_reports_a_bad_model_in_one_line(frames, tmp_path):

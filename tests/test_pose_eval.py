@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from pipeline.evaluation.pose_eval import pose_test_chains as chains_of
+from pipeline.evaluation.pose_eval import step_correlation
 from pipeline.geometry.pose_errors import (
     pose_errors,
     scale_translation,
@@ -107,3 +108,13 @@ def test_test_chains_split_at_gaps_and_keep_conditions_apart():
         for c in cs:
             times = df.iloc[c]["timestamp_us"].to_numpy()
             assert np.all(np.diff(times) > 0) and set(df.iloc[c]["condition"]) == {cond}
+
+
+def test_step_correlation_tells_a_speedometer_from_a_constant_step():
+    gt = torch.stack([_pose(0, (0, 0, -s)) for s in (0.5, 0.7, 0.9, 1.1)])
+    assert step_correlation(scale_translation(gt, 0.3), gt) == pytest.approx(1.0)
+    constant = torch.stack([_pose(0, (0, 0, -0.8))] * 4)
+    assert step_correlation(constant, gt) is None  # no variation in the prediction
+    backwards = torch.stack([_pose(0, (0, 0, -s)) for s in (1.1, 0.9, 0.7, 0.5)])
+    assert step_correlation(backwards, gt) == pytest.approx(-1.0)
+    assert step_correlation(gt[:2], gt[:2]) is None

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.config import load_params
+from pipeline.config import ConfigError, load_params
 from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.robotcar import raw as rc_raw
 from pipeline.geometry.camera import project, transform
@@ -261,3 +261,24 @@ def test_preview_contact_sheet(tiny_tree):
     assert sheet.shape == (3 * 270, 4 * 480, 3)
     rows = [sheet[i * 270 : (i + 1) * 270, :480] for i in range(3)]
     assert rows[0].mean() > rows[1].mean() + 20  # day is brighter than night
+
+
+def test_a_longer_test_chunk_keeps_the_training_chunks_and_shares_its_poses():
+    """synth robotcar.test_frames: the last chunk gets its own length; runs still share the test drive."""
+    import dataclasses
+
+    from pipeline.config.synth import RobotCarSynthConfig
+    from pipeline.synthetic.robotcar_writer import plan_robotcar
+
+    params = load_params(PARAMS).synth
+    base = params.profiles["tiny"]
+    profile = dataclasses.replace(base, robotcar=dataclasses.replace(base.robotcar, chunks=4, frames_per_chunk=3,
+                                                                     test_frames=7))
+    plan = plan_robotcar(params, profile, 0)
+    for run in plan.runs:
+        assert np.bincount(run.frame_chunk)[1:].tolist() == [3, 3, 3, 7]
+    day, night = plan.runs
+    tau = lambda run: (run.frame_us - run.t0_us)[run.frame_chunk == 4]  # noqa: E731
+    assert np.array_equal(tau(day), tau(night))  # the same test-chunk clock offsets in both runs
+    with pytest.raises(ConfigError):
+        RobotCarSynthConfig(test_frames=0)

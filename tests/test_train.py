@@ -415,5 +415,7 @@ def test_learned_pose_trains_end_to_end_and_evaluate_scores_the_pose_net(runner,
         assert all(np.isfinite(row[k]) for k in ("translation_error_pct", "translation_ratio", "rotation_error_deg",
                                                  "alignment_scale", "aligned_translation_error_pct"))
         assert row["alignment_scale"] > 0
+        lo, hi = row["ci"]["aligned_translation_error_pct"]
+        assert lo <= row["aligned_translation_error_pct"] <= hi
         assert row["ate_snippet_frames"] == 3 and row["snippets"] >= 1  # the tiny test chunk has 3 frames
     assert "## Pose" in report.read_text()

@@ -39,10 +39,17 @@ class EvalConfig:
     bins_m: tuple[float, ...] = field(default_factory=_default_bins)  # distance bin edges of the abs_rel curve
     qualitative_per_condition: int = 2  # (input, prediction, GT) rows per condition in the figure
     mean_depth_baseline: bool = True  # also score the leave-one-out per-pixel mean GT depth
+    confidence: float = 0.95  # bootstrap intervals of every mean metric (pipeline/evaluation/bootstrap.py)
+    bootstrap_resamples: int = 2000
+    bootstrap_seed: int = 0  # with the condition and cap: reruns give the same intervals
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:
             raise ConfigError(f"eval.batch_size must be >= 1, got {self.batch_size}")
+        if not 0 < self.confidence < 1:
+            raise ConfigError(f"eval.confidence must be in (0, 1), got {self.confidence}")
+        if self.bootstrap_resamples < 1:
+            raise ConfigError(f"eval.bootstrap_resamples must be >= 1, got {self.bootstrap_resamples}")
         if self.qualitative_per_condition < 0:
             raise ConfigError(f"eval.qualitative_per_condition must be >= 0, got {self.qualitative_per_condition}")
         for dataset, caps in self.caps_m.items():

@@ -47,7 +47,8 @@ class DriveConfig:
 class RobotCarSynthConfig:
     runs: dict[str, str] = field(default_factory=lambda: {"day": "2014-12-09-13-21-02", "night": "2014-12-16-18-44-24"})
     chunks: int = 6
-    frames_per_chunk: int = 30
+    frames_per_chunk: int = 30  # frames of every training chunk (and of the test chunk unless test_frames)
+    test_frames: int | None = None  # frames of the last (test) chunk; null = frames_per_chunk
     camera_hz: float = 16.0  # Bumblebee XB3 rate (formats.md A4)
     lidar_hz: float = 50.0  # LMS-151 rate
     lidar_margin_s: float = 5.0  # laser scans and poses extend this far beyond the first/last frame
@@ -55,6 +56,14 @@ class RobotCarSynthConfig:
     distortion_k1: float = -0.06  # mild barrel distortion of the synthetic lens
     distortion_k2: float = 0.01
     stop_s: float = 0.0  # an optional stop (speed 0) this long in chunk 2 of each run, for static-frame tests
+
+    def __post_init__(self) -> None:
+        if self.chunks < 2:
+            raise ConfigError(f"synth robotcar.chunks must be >= 2 (training + test chunks), got {self.chunks}")
+        if self.frames_per_chunk < 1:
+            raise ConfigError(f"synth robotcar.frames_per_chunk must be >= 1, got {self.frames_per_chunk}")
+        if self.test_frames is not None and self.test_frames < 1:
+            raise ConfigError(f"synth robotcar.test_frames must be >= 1 or null, got {self.test_frames}")
 
 
 @dataclass(frozen=True)

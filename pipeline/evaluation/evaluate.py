@@ -6,7 +6,10 @@
 Result layout (:class:`EvaluationResult`): ``metrics[condition][f"{int(cap)}m"][metric]`` = the mean over
 the images of that condition with at least one valid pixel at that cap (the published convention:
 mean of per-image values), and ``metrics[condition]["counts"]`` = frames, test targets without GT, and per
-cap the images and pixels scored and the median-ratio statistics. Condition keys: ``pipeline.evaluation.
+cap the images and pixels scored and the median-ratio statistics; ``metrics[condition]["ci"][cap][metric]``
+= ``[low, high]``, the ``eval.confidence`` percentile-bootstrap interval of that mean over the images
+(:mod:`pipeline.evaluation.bootstrap`; seeded by ``eval.bootstrap_seed``, the condition and the cap, so
+the model and the baselines are resampled over the same images). Condition keys: ``pipeline.evaluation.
 testset.CONDITION_KEYS`` (RobotCar ``day`` / ``night``, nuScenes ``day-clear`` / ``night`` / ``day-rain``).
 
 Baselines (same layout, always median-scaled: they have no scale of their own):
@@ -33,6 +36,7 @@ import torch
 
 from pipeline.config.evaluation import EvalConfig
 from pipeline.data.images import read_rgb
+from pipeline.evaluation.bootstrap import mean_intervals
 from pipeline.evaluation.inference import (
     load_depth_model,
     load_image,
@@ -51,6 +55,7 @@ from pipeline.evaluation.pose_eval import evaluate_pose, load_pose_model
 from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
 from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
 from pipeline.utils.device import resolve_device
+from pipeline.utils.hashing import stable_seed
 
 BASELINES = ("flat", "mean_depth")
 #: depth of the flat baseline before median scaling (any positive constant gives the same metrics)
@@ -90,6 +95,7 @@ class EvaluationResult:
     model: dict = field(default_factory=dict)  # model meta (pipeline.evaluation.inference.load_depth_model)
     notes: list[str] = field(default_factory=list)
     pose: dict = field(default_factory=dict)  # {condition: pose metrics} of a learned pose net (pose_eval.py)
+    intervals: dict = field(default_factory=dict)  # how the "ci" blocks were drawn: confidence, resamples, seed
 
 
 class MeanDepthPrior:
@@ -144,8 +150,9 @@ def _sample_ids(test_set: TestSet, per_condition: int) -> set[str]:
 class _Accumulator:
     """Per-image results of one method, grouped by condition and cap."""
 
-    def __init__(self, conditions: Iterable[str], caps: tuple[float, ...]) -> None:
+    def __init__(self, conditions: Iterable[str], caps: tuple[float, ...], cfg: EvalConfig) -> None:
         self.rows = {c: {cap_key(cap): [] for cap in caps} for c in conditions}
+        self.cfg = cfg
 
     def add(self, condition: str, cap: float, selection: Optional[Selection]) -> Optional[dict]:
         row = None if selection is None else scored(selection)
@@ -160,6 +167,10 @@ class _Accumulator:
             for key, rows in by_cap.items():
                 valid = [r for r in rows if r is not None]
                 block[key] = mean_metrics(valid)
+                # the same seed for every method of a (condition, cap): its resamples are the same images
+                block.setdefault("ci", {})[key] = mean_intervals(
+                    valid, METRIC_NAMES, self.cfg.confidence, self.cfg.bootstrap_resamples,
+                    stable_seed(self.cfg.bootstrap_seed, "depth", condition, key))
                 counts[key] = {"images": len(valid), "pixels": int(sum(r["valid_pixels"] for r in valid)),
                                **ratio_summary([r["ratio"] for r in valid])}
             block["counts"] = counts
@@ -181,8 +192,8 @@ def evaluate_predictions(
     caps = cfg.caps_of(test_set.dataset)
     largest = caps[-1]
     by_id = {f.frame_id: f for f in test_set.frames}
-    model = _Accumulator(test_set.conditions, caps)
-    baselines = {name: _Accumulator(test_set.conditions, caps) for name in BASELINES
+    model = _Accumulator(test_set.conditions, caps, cfg)
+    baselines = {name: _Accumulator(test_set.conditions, caps, cfg) for name in BASELINES
                  if name != "mean_depth" or cfg.mean_depth_baseline}
     prior = MeanDepthPrior.from_test_set(test_set) if "mean_depth" in baselines else None
     n_bins = len(cfg.bins_m) - 1
@@ -244,6 +255,8 @@ def evaluate_predictions(
         conditions=test_set.conditions, metrics=model.summary(test_set),
         baselines={name: acc.summary(test_set) for name, acc in baselines.items()}, bins=bins,
         per_image=sorted(per_image, key=lambda r: (order[r["frame_id"]], r["cap_m"])),
+        intervals={"method": "percentile bootstrap over test images", "confidence": cfg.confidence,
+                   "resamples": cfg.bootstrap_resamples, "seed": cfg.bootstrap_seed},
         samples=[samples[f.frame_id] for f in test_set.frames if f.frame_id in samples],
         notes=[] if protocol.crop_matches(test_set.crop) else [
             f"frames use the crop {list(test_set.crop)}, not {protocol.name}'s {list(protocol.crop)}: the order "
@@ -310,6 +323,7 @@ def run_evaluation(
     result.notes = _model_notes(meta, test_set) + result.notes
     pose_model = load_pose_model(model_path)
     if pose_model is not None:
-        result.pose = evaluate_pose(pose_model[0], pose_model[1], frames_dir, dataset, next(net.parameters()).device)
+        result.pose = evaluate_pose(pose_model[0], pose_model[1], frames_dir, dataset, next(net.parameters()).device,
+                                    intervals=(cfg.confidence, cfg.bootstrap_resamples, cfg.bootstrap_seed))
         log(f"pose net scored on {sum(r['pairs'] for r in result.pose.values())} test pairs")
     return result

@@ -15,6 +15,8 @@ from typing import Any, Iterable
 SWITCHES = ("train.data", "model.gcpa", "model.prompt", "model.cgpb", "loss.sd_weight", "loss.velocity_weight",
             "pose.source", "model.encoder_layers", "train.profile")
 HEADLINE = ("abs_rel", "a1")
+#: top-level entries of a metrics file that are not conditions
+NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "intervals", "pose", "stage_seconds")
 
 
 def dvc_exp_show(extra: Iterable[str] = ()) -> list[dict]:
@@ -23,6 +25,22 @@ def dvc_exp_show(extra: Iterable[str] = ()) -> list[dict]:
     if out.returncode != 0:
         raise RuntimeError(f"dvc exp show failed: {out.stderr.strip()[-500:]}")
     return json.loads(out.stdout or "[]")
+
+
+def per_image_table(rev: str, path: str):
+    """The per-image CSV ``path`` as committed in experiment ``rev`` (the file itself for ``workspace``),
+    a DataFrame; None when that commit has no such file."""
+    import io
+    from pathlib import Path
+
+    import pandas as pd
+
+    if rev == "workspace":
+        return pd.read_csv(path) if Path(path).is_file() else None
+    out = subprocess.run(["git", "show", f"{rev}:{path}"], capture_output=True, text=True)
+    if out.returncode != 0:
+        return None
+    return pd.read_csv(io.StringIO(out.stdout))
 
 
 def _get(tree: dict, dotted: str) -> Any:
@@ -71,10 +89,10 @@ def _metric_columns(rows: list[dict]) -> list[tuple[str, str, str, str]]:
             if not path.startswith("metrics/") or path.count("/") != 1:
                 continue
             for cond, caps in tree.items():
-                if cond in ("baselines", "model", "protocol", "scaling") or not isinstance(caps, dict):
+                if cond in NOT_CONDITIONS or not isinstance(caps, dict):
                     continue
                 for cap, vals in caps.items():
-                    if not isinstance(vals, dict) or cap == "counts":
+                    if not isinstance(vals, dict) or cap in ("counts", "ci"):
                         continue
                     for m in HEADLINE:
                         key = (path, cond, cap, m)

@@ -17,8 +17,10 @@ A model trained without a metric signal (median-scaled, no velocity) predicts tr
 units, so the raw errors above compare units, not motion. Every condition therefore also gets
 ``alignment_scale`` (one least-squares factor over all its pairs, :func:`translation_alignment`) and the
 translation errors of the poses rescaled by it (``aligned_translation_error_m`` / ``_pct`` /
-``aligned_translation_ratio``): the figures to read for such a model. For a metric model the raw ones
-are the figures, and an alignment scale near 1 confirms the metric scale.
+``aligned_translation_ratio``): the figures to read for such a model. ``step_correlation`` is the Pearson
+correlation of predicted and true step lengths over the pairs: near 0, the net predicts one mean step
+whatever the speed (what issue 11's runs show), and the per-pair errors follow the speed spread. For a
+metric model the raw ones are the figures, and an alignment scale near 1 confirms the metric scale.
 """
 
 from __future__ import annotations
@@ -33,9 +35,11 @@ import torch
 
 from pipeline.config import PoseConfig, build
 from pipeline.data.manifest import pose_matrix, read_frames
+from pipeline.evaluation.bootstrap import mean_interval
 from pipeline.evaluation.inference import load_image
 from pipeline.evaluation.testset import CONDITION_KEYS, FRAMES_FILE
 from pipeline.geometry.pose_errors import (
+    ERROR_KEYS,
     mean_errors,
     pose_errors,
     scale_translation,
@@ -45,6 +49,7 @@ from pipeline.geometry.pose_errors import (
 from pipeline.geometry.warp import relative_pose, transformation_from_parameters
 from pipeline.models.checkpoint import load_state, read_model
 from pipeline.models.pose import PoseNet
+from pipeline.utils.hashing import stable_seed
 
 #: consecutive frames further apart than this times the shortest interval start a new chain
 CHAIN_GAP_FACTOR = 1.5
@@ -97,6 +102,36 @@ def pose_test_chains(frames: pd.DataFrame) -> dict[str, list[list[int]]]:
     return out
 
 
+def step_correlation(pred: torch.Tensor, gt: torch.Tensor) -> Optional[float]:
+    """Pearson correlation of predicted and true step lengths ``||t||`` over a condition's pairs: does the pose
+    net see how fast the car moves, or predict one mean step for every pair? None below 3 pairs or without
+    variation."""
+    a, b = pred[..., :3, 3].norm(dim=-1).double(), gt[..., :3, 3].norm(dim=-1).double()
+    if a.numel() < 3:
+        return None
+    a, b = a - a.mean(), b - b.mean()
+    denom = float(a.norm() * b.norm())
+    return float((a * b).sum()) / denom if denom > 0 else None
+
+
+def _pose_intervals(per_pair: list[dict[str, torch.Tensor]], aligned: dict[str, torch.Tensor], ates: list[float],
+                    intervals: tuple[float, int, int], condition: str) -> dict[str, list[float]]:
+    """Bootstrap intervals of the per-condition means (pairs of a standing vehicle left out, as in the means)."""
+    confidence, resamples, seed = intervals
+    series = {k: torch.cat([e[k] for e in per_pair]) for k in ERROR_KEYS}
+    series |= {f"aligned_{k}": aligned[k] for k in ALIGNED_KEYS}
+    out = {}
+    for key, values in series.items():
+        values = values[~values.isnan()].numpy()
+        if values.size:
+            seed_k = stable_seed(seed, "pose", condition, key)
+            out[key] = mean_interval(values, confidence, resamples, seed_k).as_list()
+    if ates:
+        seed_ate = stable_seed(seed, "pose", condition, "ate")
+        out["ate_mean"] = mean_interval(ates, confidence, resamples, seed_ate).as_list()
+    return out
+
+
 def _predict(net: PoseNet, images: list[np.ndarray], device: torch.device) -> torch.Tensor:
     """``T_{k+1}_k`` (N-1, 4, 4) of a chain's N images."""
     x = torch.from_numpy(np.stack(images)).to(device)
@@ -106,9 +141,14 @@ def _predict(net: PoseNet, images: list[np.ndarray], device: torch.device) -> to
 
 
 def evaluate_pose(
-    net: PoseNet, size: list[int], frames_dir: str | Path, dataset: str, device: str | torch.device = "cpu"
+    net: PoseNet, size: list[int], frames_dir: str | Path, dataset: str, device: str | torch.device = "cpu",
+    intervals: Optional[tuple[float, int, int]] = None,
 ) -> dict:
-    """``{condition key: {metric: mean, ..., ate_mean, ate_std, ate_snippet_frames, pairs, snippets}}``."""
+    """``{condition key: {metric: mean, ..., ate_mean, ate_std, ate_snippet_frames, pairs, snippets}}``.
+
+    ``intervals`` = ``(confidence, resamples, seed)``: also ``ci`` = ``{metric: [low, high]}``, the percentile
+    bootstrap interval of each mean over the test pairs (ATE: over the snippets). Consecutive pairs are
+    strongly correlated, so these intervals are optimistic."""
     frames_dir = Path(frames_dir)
     frames, _ = read_frames(frames_dir / FRAMES_FILE)
     frames = frames.reset_index(drop=True)
@@ -140,6 +180,7 @@ def evaluate_pose(
         scale = translation_alignment(pred_all, gt_all)
         aligned = mean_errors([pose_errors(scale_translation(pred_all, scale), gt_all)])
         row["alignment_scale"] = scale
+        row["step_correlation"] = step_correlation(pred_all, gt_all)
         for key in ALIGNED_KEYS:
             row[f"aligned_{key}"] = aligned[key]
         row["pairs"] = int(steps.numel())
@@ -147,5 +188,8 @@ def evaluate_pose(
         row["ate_std"] = float(np.std(ates)) if ates else None
         row["ate_snippet_frames"] = snippet_len
         row["snippets"] = len(ates)
+        if intervals is not None:
+            row["ci"] = _pose_intervals(per_pair, pose_errors(scale_translation(pred_all, scale), gt_all), ates,
+                                        intervals, condition)
         out[keys.get(condition, condition)] = row
     return {k: out[k] for k in keys.values() if k in out}

@@ -82,6 +82,13 @@ def _fmt(value: Optional[float]) -> str:
     return "–" if value is None else f"{value:.{DECIMALS}f}"
 
 
+def _fmt_ci(block: dict, condition: str, key: str, metric: str) -> str:
+    """A mean metric of ``block[condition][key]`` with its bootstrap interval beside it, when the block has one."""
+    value = _fmt(block[condition][key][metric])
+    ci = ((block[condition].get("ci") or {}).get(key) or {}).get(metric)
+    return value if not ci else f"{value} [{ci[0]:.{DECIMALS}f}, {ci[1]:.{DECIMALS}f}]"
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     return lines + ["| " + " | ".join(r) + " |" for r in rows]
@@ -97,9 +104,9 @@ def _ours_rows(result: EvaluationResult, condition: str, cap: float, meta: dict,
     frames, data = train_data_label(meta, dataset)
     key = cap_key(cap)
     rows = [[f"**{method_label(meta)}**", f"{frames} {data}", meta.get("backbone", "?"), key,
-             *(_fmt(result.metrics[condition][key][m]) for m in metrics), ours_label]]
+             *(_fmt_ci(result.metrics, condition, key, m) for m in metrics), ours_label]]
     for name, block in result.baselines.items():
-        rows.append([BASELINE_TITLE[name], "–", "–", key, *(_fmt(block[condition][key][m]) for m in metrics),
+        rows.append([BASELINE_TITLE[name], "–", "–", key, *(_fmt_ci(block, condition, key, m) for m in metrics),
                      ours_label])
     return rows
 
@@ -131,7 +138,8 @@ def _ablation_tables(result: EvaluationResult, meta: dict, ours_label: str) -> l
                 for r in table if r.condition == condition]
         if cap is not None:
             rows.append([f"**{method_label(meta)}**",
-                         *(_fmt(result.metrics[condition][cap_key(cap)][m]) for m in ABLATION_METRICS), ours_label])
+                         *(_fmt_ci(result.metrics, condition, cap_key(cap), m) for m in ABLATION_METRICS),
+                         ours_label])
         lines += [f"### {BLOCK_TITLE.get(condition, condition)}", "", *_table(header, rows), ""]
     return lines
 
@@ -147,8 +155,8 @@ def _nuscenes_tables(result: EvaluationResult, meta: dict, ours_label: str) -> l
     for cap in result.caps:
         key = cap_key(cap)
         ours = [[f"**{method_label(meta)}** ({key})", f"{frames} {data}",
-                 *(_fmt(result.metrics[c][key][m]) for c in conditions for m in TABLE2_METRICS), ours_label]]
-        ours += [[f"{BASELINE_TITLE[n]} ({key})", "–", *(_fmt(b[c][key][m]) for c in conditions
+                 *(_fmt_ci(result.metrics, c, key, m) for c in conditions for m in TABLE2_METRICS), ours_label]]
+        ours += [[f"{BASELINE_TITLE[n]} ({key})", "–", *(_fmt_ci(b, c, key, m) for c in conditions
                                                          for m in TABLE2_METRICS), ours_label]
                  for n, b in result.baselines.items()]
         rows += ours
@@ -159,8 +167,8 @@ def _nuscenes_tables(result: EvaluationResult, meta: dict, ours_label: str) -> l
         for cap in result.caps:
             key = cap_key(cap)
             full.append([BLOCK_TITLE.get(c, c), f"**{method_label(meta)}**", key,
-                         *(_fmt(result.metrics[c][key][m]) for m in METRIC_NAMES)])
-            full += [[BLOCK_TITLE.get(c, c), BASELINE_TITLE[n], key, *(_fmt(b[c][key][m]) for m in METRIC_NAMES)]
+                         *(_fmt_ci(result.metrics, c, key, m) for m in METRIC_NAMES)])
+            full += [[BLOCK_TITLE.get(c, c), BASELINE_TITLE[n], key, *(_fmt_ci(b, c, key, m) for m in METRIC_NAMES)]
                      for n, b in result.baselines.items()]
     lines += ["## All seven metrics (this run)", "", *_table(full_header, full), ""]
     return lines
@@ -179,19 +187,26 @@ def _counts_table(result: EvaluationResult) -> list[str]:
     return ["## Counts", "", *_table(header, rows), ""]
 
 
+def _pose_ci(row: dict, key: str) -> str:
+    ci = (row.get("ci") or {}).get(key)
+    return _fmt(row.get(key)) if not ci else f"{_fmt(row.get(key))} [{ci[0]:.{DECIMALS}f}, {ci[1]:.{DECIMALS}f}]"
+
+
 def _pose_table(result: EvaluationResult) -> list[str]:
     """The learned pose net against the dataset poses on the test chains (absent for GT-pose models)."""
     if not result.pose:
         return []
     header = ["Condition", "Pairs", "Mean step (m)", "t error (model units)", "t error (% of step)",
-              "|t| pred / true", "Alignment scale", "Aligned t error (% of step)", "t direction cosine",
+              "|t| pred / true", "Alignment scale", "Aligned t error (% of step)", "Step-length correlation",
+              "t direction cosine",
               "R error (deg)", "ATE mean ± std", "ATE snippet frames"]
     rows = []
     for c, r in result.pose.items():
         ate = "–" if r["ate_mean"] is None else f"{r['ate_mean']:.4f} ± {r['ate_std']:.4f}"
         rows.append([BLOCK_TITLE.get(c, c), str(r["pairs"]), _fmt(r["step_m"]), _fmt(r["translation_error_m"]),
-                     _fmt(r["translation_error_pct"]), _fmt(r["translation_ratio"]), _fmt(r.get("alignment_scale")),
-                     _fmt(r.get("aligned_translation_error_pct")), _fmt(r["translation_cosine"]),
+                     _pose_ci(r, "translation_error_pct"), _fmt(r["translation_ratio"]), _fmt(r.get("alignment_scale")),
+                     _pose_ci(r, "aligned_translation_error_pct"), _fmt(r.get("step_correlation")),
+                     _fmt(r["translation_cosine"]),
                      _fmt(r["rotation_error_deg"]), ate, str(r["ate_snippet_frames"] or "–")])
     return ["## Pose (learned pose net vs the dataset poses, consecutive test frames)", "",
             "Raw errors compare the model's units with metres: read them for a metric model (velocity or GT "
@@ -216,7 +231,11 @@ def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, da
         f"- rows labelled **{PAPER_LABEL[dataset]}** are the published numbers of the PromptMono paper, measured "
         f"on the real dataset; rows labelled **{ours_label}** are computed here. Numbers on the synthetic world "
         "are NOT comparable to the paper's.",
-        "- baselines are always median-scaled (they carry no scale); the model uses the scaling above.", "",
+        "- baselines are always median-scaled (they carry no scale); the model uses the scaling above.",
+        *([f"- `[low, high]` beside a value computed here: its {100 * result.intervals['confidence']:g} % "
+           f"percentile-bootstrap interval over the test images ({result.intervals['resamples']} resamples, "
+           "seeded); consecutive frames of one drive are correlated, so it is optimistic on few stretches."]
+          if result.intervals else []), "",
     ]
     lines += [f"> note: {n}" for n in result.notes] + ([""] if result.notes else [])
     lines += _robotcar_tables(result, model_meta, ours_label) if dataset == "robotcar" else \

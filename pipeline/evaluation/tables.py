@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
-NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "notes")
+NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "notes", "pose", "intervals")
+#: entries of a condition block that are not a cap's metrics
+NOT_CAPS = ("counts", "ci")
 
 
 def depth_table(name: str, metrics: dict) -> str:
-    """Rows condition x cap with the seven metrics, then the trivial baselines' abs_rel and a1."""
-    head = f"{'condition':<11} {'cap':>4} " + " ".join(f"{m:>8}" for m in METRICS) + "   flat abs_rel  mean abs_rel"
+    """Rows condition x cap with the seven metrics and abs_rel's bootstrap interval (when the file has one),
+    then the trivial baselines' abs_rel."""
+    head = (f"{'condition':<11} {'cap':>4} " + " ".join(f"{m:>8}" for m in METRICS)
+            + f"  {'abs_rel 95% CI':>16}   flat abs_rel  mean abs_rel")
     model = metrics.get("model") or {}
     desc = ", ".join(f"{k} {model[k]}" for k in ("prompt_module", "pose_source", "train_data", "profile", "steps")
                      if k in model)
@@ -18,9 +22,11 @@ def depth_table(name: str, metrics: dict) -> str:
         if cond in NOT_CONDITIONS or not isinstance(caps, dict):
             continue
         for cap, vals in caps.items():
-            if cap == "counts" or not isinstance(vals, dict):
+            if cap in NOT_CAPS or not isinstance(vals, dict):
                 continue
             row = f"{cond:<11} {cap:>4} " + " ".join(f"{vals.get(m, float('nan')):8.3f}" for m in METRICS)
+            ci = ((caps.get("ci") or {}).get(cap) or {}).get("abs_rel")
+            row += f"  {f'[{ci[0]:.3f}, {ci[1]:.3f}]' if ci else '-':>16}"
             flat = ((base.get("flat") or {}).get(cond) or {}).get(cap, {}).get("abs_rel")
             mean = ((base.get("mean_depth") or {}).get(cond) or {}).get(cap, {}).get("abs_rel")
             row += f"   {flat if flat is None else f'{flat:12.3f}'}  {mean if mean is None else f'{mean:12.3f}'}"

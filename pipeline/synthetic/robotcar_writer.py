@@ -97,7 +97,7 @@ def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCa
     rc = profile.robotcar
     frame_dt = 1.0 / rc.camera_hz
     n_train = (rc.chunks - 1) * rc.frames_per_chunk
-    n_test = rc.frames_per_chunk
+    n_test = rc.frames_per_chunk if rc.test_frames is None else rc.test_frames
     tau_first = -n_train * frame_dt
     tau_last = (n_test - 1) * frame_dt
     v_max = cfg.drive.speed_mps[1]
@@ -135,7 +135,7 @@ def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCa
         t0_us = epoch + int(round((rc.lidar_margin_s + 1.0 - tau_first) * 1e6))
         k = np.arange(n_train + n_test)
         frame_us = t0_us + np.round((tau_first + k * frame_dt) * 1e6).astype(np.int64)
-        chunk = np.minimum(k // rc.frames_per_chunk + 1, rc.chunks).astype(np.int64)
+        chunk = np.where(k < n_train, k // rc.frames_per_chunk + 1, rc.chunks).astype(np.int64)
         lidar_us = _regular_times(
             frame_us[0] - rc.lidar_margin_s * 1e6, frame_us[-1] + rc.lidar_margin_s * 1e6, rc.lidar_hz, offset_us=3_217
         )

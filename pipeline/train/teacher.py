@@ -10,9 +10,11 @@ the depth scale is free and the two branches chase each other to a bound of the 
 
 ``loss.sd_teacher: ema``: a copy of the depth network whose weights (and BatchNorm buffers) follow the
 trained ones as an exponential moving average with ``loss.sd_teacher_decay`` (mean teacher, Tarvainen &
-Valpola 2017): the target no longer jumps with the step that approaches it. Still no second model to
-pre-train and no gradient through the easy branch; it costs one depth-net copy in memory and an update per
-step.
+Valpola 2017): the target no longer jumps with the step that approaches it. In the linear example the
+teacher still catches up, so the gap's growth is slowed (by roughly the averaging window), not removed;
+in the depth network that is enough for the photometric term to hold the branches together (measured:
+reports/bench_selfsup.md). Still no second model to pre-train and no gradient through the easy branch;
+it costs one depth-net copy in memory and an update per step.
 """
 
 from __future__ import annotations
