@@ -178,7 +178,8 @@ def evaluate_pose(
         row["step_m"] = float(steps.mean())
         pred_all, gt_all = torch.cat(preds), torch.cat(gts)
         scale = translation_alignment(pred_all, gt_all)
-        aligned = mean_errors([pose_errors(scale_translation(pred_all, scale), gt_all)])
+        aligned_pairs = pose_errors(scale_translation(pred_all, scale), gt_all)
+        aligned = mean_errors([aligned_pairs])
         row["alignment_scale"] = scale
         row["step_correlation"] = step_correlation(pred_all, gt_all)
         for key in ALIGNED_KEYS:
@@ -189,7 +190,6 @@ def evaluate_pose(
         row["ate_snippet_frames"] = snippet_len
         row["snippets"] = len(ates)
         if intervals is not None:
-            row["ci"] = _pose_intervals(per_pair, pose_errors(scale_translation(pred_all, scale), gt_all), ates,
-                                        intervals, condition)
+            row["ci"] = _pose_intervals(per_pair, aligned_pairs, ates, intervals, condition)
         out[keys.get(condition, condition)] = row
     return {k: out[k] for k in keys.values() if k in out}
