@@ -54,6 +54,18 @@ synth:
         scenes_per_condition: {train: 2, val: 1}
         keyframes_per_scene: 4
         lidar_azimuth_steps: 1084
+    bench:                  # the claims benchmark (issue 12; reports/bench_claims.md): ~20 min on 2 cores.
+      render_scale: 0.3     # Use with extract.robotcar.test_stride=10: 170 test frames per condition
+      robotcar:
+        chunks: 6
+        frames_per_chunk: 80      # 400 training frames per run (5 chunks)
+        test_frames: 1700         # chunk 6: ~106 s of driving, ~1.05 km of street
+        lidar_margin_s: 4.5
+        stop_s: 0.8
+      nuscenes:
+        scenes_per_condition: {train: 8, val: 4}   # 4 test scenes (40 keyframes) per condition
+        keyframes_per_scene: 10
+        lidar_azimuth_steps: 1084
 
 extract:
   # Raw dataset trees -> frame manifests (issue 3). Roots default to the synthetic world; point them
