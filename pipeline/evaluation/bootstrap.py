@@ -90,6 +90,22 @@ def paired_difference(
     return PairedDifference(float(diff.mean()), interval, int(diff.size))
 
 
+def unpaired_difference(
+    a: Sequence[float], b: Sequence[float], confidence: float, resamples: int, seed: int
+) -> PairedDifference:
+    """Mean and bootstrap interval of ``mean(b) - mean(a)`` for two *different* image sets (e.g. a model's day
+    and night test images): each set is resampled on its own (seeds ``seed`` and ``seed + 1``). ``images``
+    is the smaller set's size. When the two sets are positively correlated (the same places by day and by
+    night) this interval is wider than a paired one would be, so a decided difference stays decided."""
+    _check(confidence, resamples)
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.ndim != 1 or b.ndim != 1:
+        raise ValueError(f"unpaired values must be 1-D arrays, got {a.shape} and {b.shape}")
+    samples = resampled_means(b, resamples, seed + 1) - resampled_means(a, resamples, seed)
+    interval = percentile_interval(samples, confidence)
+    return PairedDifference(float(b.mean() - a.mean()), interval, int(min(a.size, b.size)))
+
+
 def mean_intervals(
     rows: Sequence[dict], names: Sequence[str], confidence: float, resamples: int, seed: int
 ) -> dict[str, list[float]]:

@@ -1,0 +1,122 @@
+"""Claims read from intervals (pipeline/evaluation/claims.py) and the unpaired bootstrap difference."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.evaluation.bootstrap import Interval, PairedDifference, unpaired_difference
+from pipeline.evaluation.claims import (DOES_NOT_HOLD, HOLDS, UNDECIDED, Claim, Comparison, combine,
+                                        compare_one, directional_verdict, evaluate_claims, paper_claims)
+
+
+def _table(values_by_condition: dict[str, np.ndarray], a1_shift: float = 0.0) -> pd.DataFrame:
+    rows = []
+    for cond, values in values_by_condition.items():
+        for i, v in enumerate(values):
+            rows.append({"frame_id": f"{cond}-{i}", "condition": cond, "cap_m": 60, "abs_rel": float(v),
+                         "a1": float(0.8 - v + a1_shift)})
+    return pd.DataFrame(rows)
+
+
+def _diff(low, high):
+    return PairedDifference((low + high) / 2, Interval(low, high), 10)
+
+
+def test_directional_verdict_hand_cases():
+    assert directional_verdict(_diff(-0.03, -0.01), -1) == HOLDS
+    assert directional_verdict(_diff(0.01, 0.03), -1) == DOES_NOT_HOLD
+    assert directional_verdict(_diff(-0.01, 0.02), -1) == UNDECIDED
+    assert directional_verdict(_diff(0.01, 0.03), +1) == HOLDS
+    assert directional_verdict(_diff(-0.03, -0.01), +1) == DOES_NOT_HOLD
+    with pytest.raises(ValueError):
+        directional_verdict(_diff(0, 1), 0)
+
+
+def test_combine():
+    assert combine([HOLDS, HOLDS]) == HOLDS
+    assert combine([HOLDS, UNDECIDED]) == UNDECIDED
+    assert combine([HOLDS, UNDECIDED, DOES_NOT_HOLD]) == DOES_NOT_HOLD
+    with pytest.raises(ValueError):
+        combine([])
+
+
+def test_unpaired_difference_constant_sets_is_exact():
+    d = unpaired_difference([0.1] * 5, [0.3] * 8, 0.95, 200, 0)
+    assert d.mean == pytest.approx(0.2)
+    assert d.interval.low == pytest.approx(0.2) and d.interval.high == pytest.approx(0.2)
+    assert d.images == 5 and d.decided
+
+
+def test_unpaired_difference_is_seeded_and_wider_than_its_spread_allows():
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(0.2, 0.05, 60), rng.normal(0.21, 0.05, 60)
+    d1, d2 = (unpaired_difference(a, b, 0.95, 1000, 7) for _ in range(2))
+    assert d1 == d2
+    assert d1.interval.low < d1.mean < d1.interval.high
+    # standard error of a difference of two means of 60 with sd 0.05: ~0.009 -> a 95 % width of ~0.036
+    assert 0.02 < d1.interval.high - d1.interval.low < 0.06
+
+
+def test_paired_comparison_verdicts():
+    rng = np.random.default_rng(0)
+    base = rng.uniform(0.1, 0.4, 50)
+    tables = {"baseline": _table({"night": base}),
+              "better": _table({"night": base - 0.02}),
+              "worse": _table({"night": base + 0.02}),
+              "noise": _table({"night": base + rng.normal(0, 0.02, 50)})}
+    r = compare_one(Comparison("better", "night", y="baseline"), tables, 60, "abs_rel", ("a1",), 0.95, 500, 0)
+    assert r.verdict == HOLDS and r.difference.mean == pytest.approx(-0.02)
+    assert r.secondary["a1"].mean == pytest.approx(0.02)  # a1 = 0.8 - abs_rel here
+    r = compare_one(Comparison("worse", "night", y="baseline"), tables, 60, "abs_rel", (), 0.95, 500, 0)
+    assert r.verdict == DOES_NOT_HOLD
+    r = compare_one(Comparison("noise", "night", y="baseline"), tables, 60, "abs_rel", (), 0.95, 500, 0)
+    assert r.verdict == UNDECIDED
+    # the a1 metric reads the same way round (higher is better)
+    r = compare_one(Comparison("better", "night", y="baseline"), tables, 60, "a1", (), 0.95, 500, 0)
+    assert r.verdict == HOLDS
+
+
+def test_unpaired_comparison_worse_at_night():
+    rng = np.random.default_rng(3)
+    tables = {"md2_day": _table({"day": rng.uniform(0.1, 0.2, 40), "night": rng.uniform(0.3, 0.4, 40)})}
+    r = compare_one(Comparison("md2_day", "night", than="day"), tables, 60, "abs_rel", (), 0.95, 500, 0)
+    assert r.verdict == HOLDS and r.difference.mean > 0.1
+    r = compare_one(Comparison("md2_day", "day", than="night"), tables, 60, "abs_rel", (), 0.95, 500, 0)
+    assert r.verdict == DOES_NOT_HOLD
+
+
+def test_paired_comparison_refuses_different_images():
+    a = _table({"night": np.full(10, 0.2)})
+    b = _table({"night": np.full(11, 0.2)})
+    with pytest.raises(ValueError, match="different night images"):
+        compare_one(Comparison("a", "night", y="b"), {"a": a, "b": b}, 60, "abs_rel", (), 0.95, 100, 0)
+
+
+def test_comparison_needs_exactly_one_reference():
+    with pytest.raises(ValueError):
+        Comparison("a", "night")
+    with pytest.raises(ValueError):
+        Comparison("a", "night", y="b", than="day")
+
+
+def test_paper_claims_full_best_compares_with_the_rows_run_and_missing_rows_are_not_run():
+    claims = paper_claims(["night"], "day", roles=("baseline", "with_sd", "with_gcpa", "full"))
+    full = next(c for c in claims if c.key == "full_best_night")
+    assert [c.y for c in full.comparisons] == ["baseline", "with_sd", "with_gcpa"]
+    base = np.linspace(0.2, 0.3, 30)
+    tables = {r: _table({"day": base, "night": base + off}) for r, off in
+              (("baseline", 0.0), ("with_sd", -0.01), ("with_gcpa", -0.01), ("full", -0.03))}
+    results = {r.claim.key: r for r in evaluate_claims(claims, tables, 60, resamples=300)}
+    assert results["day_trained_loses_night"].verdict == "not run"
+    assert results["day_trained_loses_night"].missing == ("md2_day",)
+    assert results["sd_helps_night"].verdict == HOLDS
+    assert results["full_best_night"].verdict == HOLDS
+    tables["full"] = _table({"day": base, "night": base - 0.005})  # beats baseline, loses to with_sd
+    results = {r.claim.key: r for r in evaluate_claims(claims, tables, 60, resamples=300)}
+    assert results["full_best_night"].verdict == DOES_NOT_HOLD
+
+
+def test_claim_text_and_keys_are_unique():
+    claims = paper_claims(["night", "rain"], "day-clear")
+    assert len({c.key for c in claims}) == len(claims)
+    assert all(isinstance(c, Claim) and c.comparisons for c in claims)
