@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import io
 import json
 import subprocess
 import sys
@@ -42,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pipeline.config.loader import load_params  # noqa: E402
-from pipeline.evaluation.claims import (ROLES, ClaimResult, evaluate_claims, paper_claims)  # noqa: E402
+from pipeline.evaluation.claims import ROLES, ClaimResult, evaluate_claims, paper_claims  # noqa: E402
 from pipeline.evaluation.experiments import dvc_exp_show, experiment_rows, per_image_table  # noqa: E402
 from pipeline.models.summary import parameter_summary  # noqa: E402
 
@@ -51,8 +50,6 @@ DEFAULT_ROLES = {"md2_day": "b-t1-md2-day", "baseline": "b-t3-baseline", "with_s
 LABELS = {"md2_day": "Monodepth2, day only (Table 1)", "baseline": "Baseline = Monodepth2 + CycleGAN (Tables 1, 3)",
           "with_sd": "w/ L_sd (Table 3)", "with_gcpa": "w/ GCPA (Table 3)", "full": "Full (Tables 1, 3)"}
 DATASETS = {"robotcar": {"day": "day", "cap": 60}, "nuscenes": {"day": "day-clear", "cap": 80}}
-#: params that differ between rows but are not the ablation switches (left out of the command lines)
-VOLATILE = ()
 
 
 def _get(tree: Any, dotted: str) -> Any:
@@ -261,7 +258,7 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
     out["claims"] = [claim_json(r) for r in results]
     cost = shared_cost(first, dataset)
     out["shared_cost_seconds"] = cost
-    lines += ["", f"Shared stages (run once, cached for every row): "
+    lines += ["", "Shared stages (run once, cached for every row): "
               + ", ".join(f"{k} {v:.0f} s" for k, v in cost.items()) + "."]
     return lines + [""], out
 

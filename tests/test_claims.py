@@ -5,8 +5,18 @@ import pandas as pd
 import pytest
 
 from pipeline.evaluation.bootstrap import Interval, PairedDifference, unpaired_difference
-from pipeline.evaluation.claims import (DOES_NOT_HOLD, HOLDS, UNDECIDED, Claim, Comparison, combine,
-                                        compare_one, directional_verdict, evaluate_claims, paper_claims)
+from pipeline.evaluation.claims import (
+    DOES_NOT_HOLD,
+    HOLDS,
+    UNDECIDED,
+    Claim,
+    Comparison,
+    combine,
+    compare_one,
+    directional_verdict,
+    evaluate_claims,
+    paper_claims,
+)
 
 
 def _table(values_by_condition: dict[str, np.ndarray], a1_shift: float = 0.0) -> pd.DataFrame:

@@ -10,9 +10,9 @@ per-image median ratio (velocity-supervised or GT-pose models, md4all's raw numb
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
 
-from pipeline.config.schema import ConfigError
+from pipeline.config.schema import ConfigError, NonEmpty, NonNegative, Positive, Range, Seed
 
 #: the presets of ``pipeline.evaluation.protocols.PROTOCOLS`` (a test keeps the two lists equal)
 ProtocolName = Literal["robotcar_adds", "robotcar_rnw", "nuscenes_md4all"]
@@ -28,20 +28,22 @@ def _default_bins() -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    protocols: dict[str, ProtocolName] = field(
+    protocols: Annotated[dict[str, ProtocolName], NonEmpty()] = field(
         default_factory=lambda: {"robotcar": "robotcar_adds", "nuscenes": "nuscenes_md4all"}
     )  # dataset -> preset (robotcar_rnw: the RNW/STEPS order for the M* rows; needs the Mstar crop)
-    caps_m: dict[str, tuple[float, ...]] = field(
+    caps_m: Annotated[dict[str, tuple[Positive, ...]], NonEmpty()] = field(
         default_factory=lambda: {"robotcar": (40.0, 60.0), "nuscenes": (80.0,)}
     )  # dataset -> "Max depth" caps in metres (whole numbers: they name the metrics, e.g. night.60m.abs_rel)
     scaling: Literal["median", "none"] = "median"  # none: metric models (velocity-supervised / GT poses)
-    batch_size: int = 8  # images per forward pass (results do not depend on it)
-    bins_m: tuple[float, ...] = field(default_factory=_default_bins)  # distance bin edges of the abs_rel curve
-    qualitative_per_condition: int = 2  # (input, prediction, GT) rows per condition in the figure
+    batch_size: Annotated[int, Range(1, 1024)] = 8  # images per forward pass (results do not depend on it)
+    bins_m: tuple[NonNegative, ...] = field(default_factory=_default_bins)  # distance bin edges of the abs_rel curve
+    # (input, prediction, GT) rows per condition in the figure
+    qualitative_per_condition: Annotated[int, Range(0, 64)] = 2
     mean_depth_baseline: bool = True  # also score the leave-one-out per-pixel mean GT depth
-    confidence: float = 0.95  # bootstrap intervals of every mean metric (pipeline/evaluation/bootstrap.py)
-    bootstrap_resamples: int = 2000
-    bootstrap_seed: int = 0  # with the condition and cap: reruns give the same intervals
+    # bootstrap intervals of every mean metric (pipeline/evaluation/bootstrap.py)
+    confidence: Annotated[float, Range(0, 1, low_open=True, high_open=True)] = 0.95
+    bootstrap_resamples: Annotated[int, Range(1, 1_000_000)] = 2000
+    bootstrap_seed: Seed = 0  # with the condition and cap: reruns give the same intervals
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:

@@ -3,15 +3,31 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
+
+from pipeline.config.schema import (
+    ConfigError,
+    FilePath,
+    NonEmpty,
+    NonNegative,
+    NonNegativeInt,
+    PositiveInt,
+    Range,
+    Workers,
+)
 
 
 @dataclass(frozen=True)
 class CropSetting:
     """A crop of the undistorted 1280x960 RobotCar image, then a resize to the network size."""
 
-    crop: tuple[int, int, int, int]  # x0, y0, width, height (pixels)
-    size: tuple[int, int]  # output width, height
+    crop: tuple[NonNegativeInt, NonNegativeInt, PositiveInt, PositiveInt]  # x0, y0, width, height (pixels)
+    size: tuple[PositiveInt, PositiveInt]  # output width, height
+
+    def __post_init__(self) -> None:
+        x0, y0, w, h = self.crop
+        if x0 + w > 1280 or y0 + h > 960:  # the undistorted Bumblebee XB3 image (formats.md A4)
+            raise ConfigError(f"extract.robotcar.settings: crop {list(self.crop)} leaves the 1280x960 image")
 
 
 def _robotcar_settings() -> dict[str, CropSetting]:
@@ -24,35 +40,44 @@ def _robotcar_settings() -> dict[str, CropSetting]:
 
 @dataclass(frozen=True)
 class RobotCarExtractConfig:
-    root: str = "data/raw/synthetic/robotcar"  # raw RobotCar root (real: where the tars were unpacked)
-    runs: dict[str, str] = field(
+    root: FilePath = "data/raw/synthetic/robotcar"  # raw RobotCar root (real: where the tars were unpacked)
+    runs: Annotated[dict[str, Literal["day-clear", "night", "day-rain"]], NonEmpty()] = field(
         default_factory=lambda: {"2014-12-09-13-21-02": "day-clear", "2014-12-16-18-44-24": "night"}
     )  # run folder -> condition
     setting: str = "M"
-    settings: dict[str, CropSetting] = field(default_factory=_robotcar_settings)
-    train_chunks: tuple[int, ...] = (1, 2, 3, 4, 5)
-    test_chunks: tuple[int, ...] = (6,)
-    static_threshold_m: float = 0.1  # drop train frames moving <= this to the next frame (ADDS)
+    settings: Annotated[dict[str, CropSetting], NonEmpty()] = field(default_factory=_robotcar_settings)
+    train_chunks: Annotated[tuple[PositiveInt, ...], NonEmpty()] = (1, 2, 3, 4, 5)
+    test_chunks: Annotated[tuple[PositiveInt, ...], NonEmpty()] = (6,)
+    static_threshold_m: NonNegative = 0.1  # drop train frames moving <= this to the next frame (ADDS)
     motion_source: Literal["vo", "ins"] = "vo"  # poses for the static filter and T_world_cam
     test_list: dict[str, str] = field(default_factory=dict)  # run -> community test list file
     test_list_format: Literal["rnw", "adds"] = "rnw"  # RNW/STEPS timestamps, or ADDS indices
     adds_mapping: dict[str, str] = field(default_factory=dict)  # run -> ADDS index->timestamp mapping
     released_gt: dict[str, str] = field(default_factory=dict)  # run -> folder of released GT depth
     released_gt_format: Literal["adds_png", "npy"] = "npy"
-    test_stride: int = 1  # without a list: every k-th frame of the test chunks
-    gt_window_s: float = 4.0  # lms_front accumulation window, +- seconds (RNW/md4all)
+    test_stride: PositiveInt = 1  # without a list: every k-th frame of the test chunks
+    # lms_front accumulation window, +- seconds (RNW/md4all)
+    gt_window_s: Annotated[float, Range(0, 60, low_open=True)] = 4.0
     gt_pose_source: Literal["ins", "vo"] = "ins"
-    workers: int = 2
+    workers: Workers = 2
+
+    def __post_init__(self) -> None:
+        if self.setting not in self.settings:
+            raise ConfigError(f"extract.robotcar.setting: {self.setting!r} is not one of settings "
+                              f"{sorted(self.settings)}")
+        both = sorted(set(self.train_chunks) & set(self.test_chunks))
+        if both:
+            raise ConfigError(f"extract.robotcar: chunks {both} are in both train_chunks and test_chunks")
 
 
 @dataclass(frozen=True)
 class NuScenesExtractConfig:
-    root: str = "data/raw/synthetic/nuscenes"  # nuScenes dataroot (holds v1.0-trainval/, samples/, sweeps/)
-    version: str = "v1.0-trainval"
-    size: tuple[int, int] = (576, 320)  # md4all network size (width, height)
-    min_speed_mps: float = 0.5  # md4all static filter for the depth-training subset
-    lidar_min_dist_m: float = 1.0  # devkit map_pointcloud_to_image min_dist
-    workers: int = 2
+    root: FilePath = "data/raw/synthetic/nuscenes"  # nuScenes dataroot (holds v1.0-trainval/, samples/, sweeps/)
+    version: Annotated[str, NonEmpty()] = "v1.0-trainval"
+    size: tuple[PositiveInt, PositiveInt] = (576, 320)  # md4all network size (width, height)
+    min_speed_mps: NonNegative = 0.5  # md4all static filter for the depth-training subset
+    lidar_min_dist_m: NonNegative = 1.0  # devkit map_pointcloud_to_image min_dist
+    workers: Workers = 2
 
 
 @dataclass(frozen=True)

@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
-from pipeline.config.schema import ConfigError
+from pipeline.config.schema import ConfigError, NonNegative, NonNegativeInt, Probability, Range
 
 
 @dataclass(frozen=True)
 class LossConfig:
-    photometric_weight: float = 1.0  # lambda_p (Eq. 14)
-    sd_weight: float = 4.0  # lambda_sd: self-distillation (Eq. 9); 0 switches L_sd off (Table 3)
-    smoothness_weight: float = 0.001  # lambda_smooth, divided by 2^s per scale as in Monodepth2
-    velocity_weight: float = 0.0  # weak velocity supervision (the paper's "v" rows); 0 = off
-    velocity_start_step: int = 0  # the velocity term joins the loss at this step (0: from the start)
-    ssim_alpha: float = 0.85  # alpha of pe (Eq. 2)
+    photometric_weight: NonNegative = 1.0  # lambda_p (Eq. 14)
+    sd_weight: NonNegative = 4.0  # lambda_sd: self-distillation (Eq. 9); 0 switches L_sd off (Table 3)
+    smoothness_weight: NonNegative = 0.001  # lambda_smooth, divided by 2^s per scale as in Monodepth2
+    velocity_weight: NonNegative = 0.0  # weak velocity supervision (the paper's "v" rows); 0 = off
+    velocity_start_step: NonNegativeInt = 0  # the velocity term joins the loss at this step (0: from the start)
+    ssim_alpha: Probability = 0.85  # alpha of pe (Eq. 2)
     automask: bool = True  # Monodepth2 auto-masking of static pixels
     min_reprojection: bool = True  # per-pixel minimum over sources (Eq. 1); false: average
     sd_norm: Literal["mse", "l1"] = "mse"  # Eq. 9 ||1/D^h - 1/D^e||_2 read as the per-pixel mean squared error
@@ -26,9 +26,11 @@ class LossConfig:
     # The easy branch's network (pipeline/train/teacher.py): self = the depth net itself (the paper); ema = an
     # exponential moving average of it with this decay (stable with learned poses, issue 11)
     sd_teacher: Literal["self", "ema"] = "self"
-    sd_teacher_decay: float = 0.99
+    sd_teacher_decay: Annotated[float, Range(0, 1, high_open=True)] = 0.99
 
     def __post_init__(self) -> None:
+        if self.photometric_weight == 0:
+            raise ConfigError("loss.photometric_weight: 0 leaves nothing to learn depth from; give a weight > 0")
         for name in ("photometric_weight", "sd_weight", "smoothness_weight", "velocity_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"loss.{name} must be >= 0, got {getattr(self, name)}")

@@ -8,31 +8,40 @@ is documented next to the field and next to the code (``pipeline/models/gcpa.py`
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
 
-from pipeline.config.schema import ConfigError
+from pipeline.config.schema import ConfigError, FilePath, Positive, Range
+
+#: channels of the deepest decoder level, where the prompt module sits (Monodepth2's num_ch_dec[4], both
+#: ResNet depths; pipeline/models/depth_decoder.py asserts the same number)
+DEEPEST_DECODER_CHANNELS = 256
 
 
 @dataclass(frozen=True)
 class ModelConfig:
     encoder_layers: Literal[18, 50] = 18  # ResNet depth of the depth encoder (paper Tables 1-2: R18 / R50)
-    pretrained: Optional[str] = None  # torchvision ImageNet state_dict file (resnet18-f37072fd.pth); null: random init
-    monodepth2_weights: Optional[str] = None  # Monodepth2 folder (encoder.pth, depth.pth, pose*.pth) to start from
+    # torchvision ImageNet state_dict file (resnet18-f37072fd.pth); null: random init
+    pretrained: Optional[FilePath] = None
+    monodepth2_weights: Optional[FilePath] = None  # Monodepth2 folder (encoder.pth, depth.pth, pose*.pth) to start from
     gcpa: bool = True  # a prompt module at the deepest decoder level (Eq. 15); false: the Monodepth2 baseline
     prompt: Literal["gcpa", "pgm_pim"] = "gcpa"  # gcpa (ours, Eq. 10-13) | pgm_pim (PromptIR, Table 4 row 1)
     cgpb: bool = True  # content-gated perception block on the prompts (Eq. 11); false: Table 4 row 2
-    num_prompts: int = 5  # N of P in R^{C x N x H x W}
-    prompt_size: tuple[int, int] = (8, 16)  # stored prompt H, W (resized to the feature size): 1/32 of 256x512
-    heads: int = 8  # k of the multi-head cross prompting attention (Eq. 12)
-    ffn_expansion: float = 2.66  # GDFN hidden width factor (Restormer)
-    pgm_prompt_dim: int = 64  # PromptIR PGM prompt channels (~1.7M with 32x32 prompts, models.md §5)
-    pgm_prompt_len: int = 5
-    pgm_prompt_size: tuple[int, int] = (32, 32)
+    num_prompts: Annotated[int, Range(1, 64)] = 5  # N of P in R^{C x N x H x W}
+    # stored prompt H, W (resized to the feature size): 1/32 of 256x512
+    prompt_size: tuple[Annotated[int, Range(1, 256)], Annotated[int, Range(1, 256)]] = (8, 16)
+    # k of the multi-head cross prompting attention (Eq. 12)
+    heads: Annotated[int, Range(1, DEEPEST_DECODER_CHANNELS)] = 8
+    ffn_expansion: Annotated[float, Range(0, 16, low_open=True)] = 2.66  # GDFN hidden width factor (Restormer)
+    # PromptIR PGM prompt channels (~1.7M with 32x32 prompts, models.md §5)
+    pgm_prompt_dim: Annotated[int, Range(1, 1024)] = 64
+    pgm_prompt_len: Annotated[int, Range(1, 64)] = 5
+    pgm_prompt_size: tuple[Annotated[int, Range(1, 256)], Annotated[int, Range(1, 256)]] = (32, 32)
     upsample: Literal["nearest", "bilinear"] = "nearest"  # Monodepth2 code: nearest; the paper's Eq. 15 text: bilinear
-    scales: tuple[int, ...] = (0, 1, 2, 3)  # disparity outputs at 1/2^s
-    min_depth: float = 0.1  # disp_to_depth range (Monodepth2)
-    max_depth: float = 100.0
-    init_depth_m: Optional[float] = 10.0  # disparity-head bias so the untrained net predicts ~this depth; null: default
+    scales: tuple[Annotated[int, Range(0, 3)], ...] = (0, 1, 2, 3)  # disparity outputs at 1/2^s
+    min_depth: Positive = 0.1  # disp_to_depth range (Monodepth2)
+    max_depth: Annotated[float, Range(0, 1000, low_open=True)] = 100.0
+    # disparity-head bias so the untrained net predicts ~this depth; null: default
+    init_depth_m: Optional[Positive] = 10.0
 
     def __post_init__(self) -> None:
         if self.num_prompts < 1 or self.heads < 1 or self.pgm_prompt_len < 1 or self.pgm_prompt_dim < 1:
@@ -46,8 +55,12 @@ class ModelConfig:
             raise ConfigError(f"model.scales: expected increasing scales from 0 within 0..3, got {list(self.scales)}")
         if self.init_depth_m is not None and not self.min_depth < self.init_depth_m < self.max_depth:
             raise ConfigError(f"model.init_depth_m: must lie in ({self.min_depth}, {self.max_depth}) or be null")
-        if self.ffn_expansion <= 0:
-            raise ConfigError("model.ffn_expansion must be > 0")
+        if DEEPEST_DECODER_CHANNELS % self.heads:
+            raise ConfigError(f"model.heads: {self.heads} must divide the prompt level's {DEEPEST_DECODER_CHANNELS} "
+                              "channels (1, 2, 4, 8, ...)")
+        if (DEEPEST_DECODER_CHANNELS + self.pgm_prompt_dim) % self.heads:
+            raise ConfigError(f"model: heads {self.heads} must divide {DEEPEST_DECODER_CHANNELS} + pgm_prompt_dim "
+                              f"{self.pgm_prompt_dim} (the PGM+PIM block's channels)")
 
     @property
     def prompt_module(self) -> Optional[str]:
@@ -59,9 +72,10 @@ class ModelConfig:
 class PoseConfig:
     source: Literal["learned", "gt"] = "learned"  # learned: Monodepth2 pose net | gt: dataset poses (VO/INS/ego)
     encoder_layers: Literal[18, 50] = 18
-    pretrained: Optional[str] = None  # torchvision ImageNet file; conv1 is repeated over the 2 frames and halved
-    output_scale: float = 0.01  # Monodepth2's 0.01 on the pose decoder output
-    translation_scale: Optional[float] = None  # null: output_scale; metric scale (~1) lets velocity supervision
+    pretrained: Optional[FilePath] = None  # torchvision ImageNet file; conv1 is repeated over the 2 frames and halved
+    output_scale: Annotated[float, Range(0, 10, low_open=True)] = 0.01  # Monodepth2's 0.01 on the pose decoder output
+    # null: output_scale; metric scale (~1) lets velocity supervision
+    translation_scale: Optional[Annotated[float, Range(0, 10, low_open=True)]] = None
     # reach per-frame motions of ~1 m in few steps (with 0.01 the last conv must output ~100)
     identity_init: bool = True  # last pose conv scaled by IDENTITY_INIT_SCALE: ~no motion before training
 

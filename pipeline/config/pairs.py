@@ -9,18 +9,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pipeline.config.schema import ConfigError
+from pipeline.config.schema import ConfigError, NonNegative, Seed
 
 IDENTITY_VIEW = "identity"
+#: the hard views a pair can draw: the day image itself or one of the CycleGAN targets (translation.targets)
+VIEWS = (IDENTITY_VIEW, "night", "rain")
 
 
 @dataclass(frozen=True)
 class PairsDatasetConfig:
-    hard_views: dict[str, float] = field(default_factory=lambda: {IDENTITY_VIEW: 1.0})  # view -> relative weight
+    hard_views: dict[str, NonNegative] = field(default_factory=lambda: {IDENTITY_VIEW: 1.0})  # view -> relative weight
 
     def __post_init__(self) -> None:
         if not self.hard_views:
             raise ConfigError("pairs.<dataset>.hard_views: empty; give at least identity: 1")
+        unknown = sorted(set(self.hard_views) - set(VIEWS))
+        if unknown:
+            raise ConfigError(f"hard_views: unknown view(s) {unknown}; allowed: {list(VIEWS)}")
         if any(w < 0 for w in self.hard_views.values()) or sum(self.hard_views.values()) <= 0:
             raise ConfigError(f"pairs.<dataset>.hard_views: weights must be >= 0 with a positive sum, "
                               f"got {self.hard_views}")
@@ -37,7 +42,7 @@ class PairsDatasetConfig:
 
 @dataclass(frozen=True)
 class PairsConfig:
-    seed: int = 0  # seed of the per-minibatch hard-view draw (recorded in the pair manifest)
+    seed: Seed = 0  # seed of the per-minibatch hard-view draw (recorded in the pair manifest)
     robotcar: PairsDatasetConfig = field(
         default_factory=lambda: PairsDatasetConfig({IDENTITY_VIEW: 1.0, "night": 1.0})
     )

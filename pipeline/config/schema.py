@@ -1,21 +1,102 @@
 """The schema machinery of the config package: :class:`ConfigError` and building frozen dataclasses.
 
 :func:`build` turns plain data into a dataclass, checking every field against its type hint (unknown keys
-and wrong types raise :class:`ConfigError` naming the key and what is allowed). The section modules
-(``synth.py``, ``extract.py``, ...) import this module only; ``params.py`` assembles them and ``loader.py``
-reads ``params.yaml``, so imports inside the package run one way: schema <- sections <- params <- loader.
+and wrong types raise :class:`ConfigError` naming the key and what is allowed). Numbers carry their
+allowed range in the hint (``Annotated[float, Range(0, 1)]``, or the aliases below: :data:`Positive`,
+:data:`Probability`, ...), checked at load time whatever the command; NaN and infinity are refused
+everywhere. ``Ordered`` marks a ``[low, high]`` pair, ``NonEmpty`` a list or mapping that needs an entry.
+Cross-field rules (a profile name that must exist, ``min_depth < max_depth``) live in each section's
+``__post_init__``. ``tests/test_config_fuzz.py`` checks that every number of every section has a range.
+The section modules (``synth.py``, ``extract.py``, ...) import this module only; ``params.py`` assembles
+them and ``loader.py`` reads ``params.yaml``, so imports inside the package run one way: schema <- sections
+<- params <- loader.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 
 class ConfigError(ValueError):
     """A params file or override that does not match the schema."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The allowed interval of a number (or of every number of a list): ``low``/``high`` (None: unbounded),
+    each end closed unless ``*_open``."""
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+
+    def contains(self, v: float) -> bool:
+        if self.low is not None and (v <= self.low if self.low_open else v < self.low):
+            return False
+        return not (self.high is not None and (v >= self.high if self.high_open else v > self.high))
+
+    def describe(self) -> str:
+        if self.low is not None and self.high is not None:
+            return f"in {'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}"
+        if self.low is not None:
+            return f"{'>' if self.low_open else '>='} {self.low:g}"
+        if self.high is not None:
+            return f"{'<' if self.high_open else '<='} {self.high:g}"
+        return "finite"
+
+    def check(self, value: Any, key: str) -> None:
+        for i, v in _numbers(value, key):
+            if not math.isfinite(v) or not self.contains(v):
+                raise ConfigError(f"{i}: {v!r} is out of range; allowed: {self.describe()}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Ordered:
+    """A ``[low, high]`` pair (of a uniform draw, a jitter range): ``low <= high`` (``<`` when strict)."""
+
+    strict: bool = False
+
+    def check(self, value: Any, key: str) -> None:
+        low, high = value
+        if low > high or (self.strict and low == high):
+            op = "<" if self.strict else "<="
+            raise ConfigError(f"{key}: [{low}, {high}] is reversed; give [low, high] with low {op} high")
+
+
+@dataclasses.dataclass(frozen=True)
+class NonEmpty:
+    """A list, mapping or string that needs at least one entry."""
+
+    def check(self, value: Any, key: str) -> None:
+        if len(value) == 0:
+            raise ConfigError(f"{key}: empty; give at least one entry")
+
+
+def _numbers(value: Any, key: str):
+    if isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            yield from _numbers(v, f"{key}[{i}]")
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            yield from _numbers(v, f"{key}.{k}")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        yield key, value
+
+
+#: common ranges
+Positive = Annotated[float, Range(0, low_open=True)]
+NonNegative = Annotated[float, Range(0)]
+Probability = Annotated[float, Range(0, 1)]
+PositiveInt = Annotated[int, Range(1)]
+NonNegativeInt = Annotated[int, Range(0)]
+Seed = Annotated[int, Range(0, 2**32 - 1)]  # numpy and torch seeds
+Workers = Annotated[int, Range(0, 64)]  # processes (0: in the calling process)
+FilePath = Annotated[str, NonEmpty()]  # a file or folder (relative to the repository root)
 
 
 def _type_name(tp: Any) -> str:
@@ -25,6 +106,12 @@ def _type_name(tp: Any) -> str:
 def _convert(value: Any, tp: Any, key: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
+    if origin is Annotated:
+        converted = _convert(value, args[0], key)
+        if converted is not None:
+            for check in tp.__metadata__:
+                check.check(converted, key)
+        return converted
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{key}: expected a mapping for {tp.__name__}, got {type(value).__name__}")
@@ -68,6 +155,8 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{key}: expected a number, got {value!r}")
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{key}: {value!r} is not a finite number")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -80,7 +169,7 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
 
 def build(cls: type, data: dict, prefix: str = "") -> Any:
     """Build dataclass ``cls`` from ``data``; unknown keys and wrong types raise ConfigError."""
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(data) - set(names))
     if unknown:
@@ -90,7 +179,16 @@ def build(cls: type, data: dict, prefix: str = "") -> Any:
     for name in names:
         if name in data:
             kwargs[name] = _convert(data[name], hints[name], f"{prefix}.{name}" if prefix else name)
-    return cls(**kwargs)
+    required = [f.name for f in dataclasses.fields(cls) if f.name not in kwargs
+                and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if required:
+        raise ConfigError(f"{prefix or 'params'}: missing key(s) {required}")
+    try:
+        return cls(**kwargs)
+    except ConfigError as e:  # a cross-field rule of __post_init__: say where it sits
+        if prefix and not str(e).startswith(prefix):
+            raise ConfigError(f"{prefix}: {e}") from None
+        raise
 
 
 def to_dict(obj: Any) -> Any:

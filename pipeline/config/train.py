@@ -8,21 +8,36 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
 
-from pipeline.config.schema import ConfigError
+from pipeline.config.schema import (
+    ConfigError,
+    NonEmpty,
+    NonNegativeInt,
+    Ordered,
+    PositiveInt,
+    Probability,
+    Range,
+    Seed,
+    Workers,
+)
+
+#: a jitter factor range [low, high] (brightness, contrast, saturation: around 1) and the hue shift range
+FactorRange = Annotated[tuple[Annotated[float, Range(0, 10)], Annotated[float, Range(0, 10)]], Ordered()]
+HueRange = Annotated[tuple[Annotated[float, Range(-0.5, 0.5)], Annotated[float, Range(-0.5, 0.5)]], Ordered()]
+LearningRate = Annotated[float, Range(0, 1, low_open=True)]
 
 
 @dataclass(frozen=True)
 class AugmentConfig:
     """Monodepth2's augmentation (mono_dataset.py): the same draw for every frame of a sample."""
 
-    colour_probability: float = 0.5
-    brightness: tuple[float, float] = (0.8, 1.2)
-    contrast: tuple[float, float] = (0.8, 1.2)
-    saturation: tuple[float, float] = (0.8, 1.2)
-    hue: tuple[float, float] = (-0.1, 0.1)
-    flip_probability: float = 0.5
+    colour_probability: Probability = 0.5
+    brightness: FactorRange = (0.8, 1.2)
+    contrast: FactorRange = (0.8, 1.2)
+    saturation: FactorRange = (0.8, 1.2)
+    hue: HueRange = (-0.1, 0.1)
+    flip_probability: Probability = 0.5
 
     def __post_init__(self) -> None:
         for name in ("colour_probability", "flip_probability"):
@@ -34,18 +49,19 @@ class AugmentConfig:
 class TrainProfile:
     """The budget of one training run."""
 
-    size: dict[str, tuple[int, int]] = field(
+    size: Annotated[dict[str, tuple[PositiveInt, PositiveInt]], NonEmpty()] = field(
         default_factory=lambda: {"robotcar": (512, 256), "nuscenes": (576, 320)}
     )  # dataset -> network input [width, height] (multiples of 32)
-    epochs: int = 20
-    batch_size: int = 16
-    lr: float = 1e-4
-    lr_final: float = 1e-5  # the LR of the last `final_epochs` epochs (paper: "reduced to 1e-5 at the last 5 epochs")
-    final_epochs: int = 5
-    steps_per_epoch: Optional[int] = None  # null: one pass over the samples (drop_last); else a fixed count
-    checkpoint_every: int = 500  # steps between checkpoints (and one at the end)
-    log_every: int = 10  # steps between dvclive loss records
-    preview_every: int = 200  # steps between depth preview images
+    epochs: PositiveInt = 20
+    batch_size: Annotated[int, Range(1, 4096)] = 16
+    lr: LearningRate = 1e-4
+    # the LR of the last `final_epochs` epochs (paper: "reduced to 1e-5 at the last 5 epochs")
+    lr_final: LearningRate = 1e-5
+    final_epochs: NonNegativeInt = 5
+    steps_per_epoch: Optional[PositiveInt] = None  # null: one pass over the samples (drop_last); else a fixed count
+    checkpoint_every: PositiveInt = 500  # steps between checkpoints (and one at the end)
+    log_every: PositiveInt = 10  # steps between dvclive loss records
+    preview_every: PositiveInt = 200  # steps between depth preview images
 
     def __post_init__(self) -> None:
         for dataset, (w, h) in self.size.items():
@@ -72,18 +88,22 @@ class TrainProfile:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    seed: int = 0
+    seed: Seed = 0
     profile: str = "paper"
-    profiles: dict[str, TrainProfile] = field(default_factory=lambda: {"paper": TrainProfile()})
+    profiles: Annotated[dict[str, TrainProfile], NonEmpty()] = field(default_factory=lambda: {"paper": TrainProfile()})
     data: Literal["translated", "day", "night"] = "translated"  # Table 1 train data: day+translated | day | night
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     resume: bool = True  # continue from the stage's checkpoint when one exists (a killed run)
-    workers: int = 2  # data-loading processes (0: in the main process); outputs do not depend on it
+    workers: Workers = 2  # data-loading processes (0: in the main process); outputs do not depend on it
     amp: bool = True  # CUDA: bf16 autocast + channels_last; ignored on CPU unless cpu_bf16
     cpu_bf16: bool = False
     deterministic: bool = True  # torch.use_deterministic_algorithms (CPU runs are bit-reproducible)
-    threads: Optional[int] = None  # torch intra-op threads (null: torch's default)
-    image_cache_mb: int = 1024  # decoded training images kept in memory per data process (0 = off); results unchanged
+    threads: Optional[Annotated[int, Range(1, 1024)]] = None  # torch intra-op threads (null: torch's default)
+    # decoded training images kept in memory per data process (0 = off); results unchanged
+    image_cache_mb: Annotated[int, Range(0, 1 << 20)] = 1024
+
+    def __post_init__(self) -> None:
+        self.selected()  # params.yaml is valid as a whole, whatever the command
 
     def selected(self, name: Optional[str] = None) -> TrainProfile:
         name = name or self.profile

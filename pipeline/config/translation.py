@@ -9,9 +9,18 @@ embedded demo selects a shrunk profile (``translation.profile``) to fit its CPU 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
 
-from pipeline.config.schema import ConfigError
+from pipeline.config.schema import (
+    ConfigError,
+    FilePath,
+    NonEmpty,
+    NonNegative,
+    NonNegativeInt,
+    PositiveInt,
+    Range,
+    Seed,
+)
 
 #: the condition every GAN translates from (manifest ``condition`` vocabulary)
 SOURCE_CONDITION = "day-clear"
@@ -25,35 +34,35 @@ class GanProfile:
     """One CycleGAN configuration: networks, losses, optimiser, schedule and data preprocessing."""
 
     # ResnetGenerator (netG resnet_9blocks)
-    ngf: int = 64
-    n_blocks: int = 9
+    ngf: Annotated[int, Range(1, 1024)] = 64
+    n_blocks: Annotated[int, Range(0, 64)] = 9
     norm: Literal["instance"] = "instance"  # the only norm official CycleGAN checkpoints use
     padding: Literal["reflect"] = "reflect"
     # NLayerDiscriminator (netD basic = 70x70 PatchGAN)
-    ndf: int = 64
-    n_layers_d: int = 3
-    init_gain: float = 0.02  # init_type normal
+    ndf: Annotated[int, Range(1, 1024)] = 64
+    n_layers_d: Annotated[int, Range(1, 8)] = 3
+    init_gain: Annotated[float, Range(0, 1, low_open=True)] = 0.02  # init_type normal
     # losses (cycle_gan_model.py)
     gan_mode: Literal["lsgan", "vanilla"] = "lsgan"
-    lambda_cycle: float = 10.0  # lambda_A = lambda_B
-    lambda_identity: float = 0.5  # times lambda_cycle: an effective identity weight of 5
-    pool_size: int = 50
+    lambda_cycle: NonNegative = 10.0  # lambda_A = lambda_B
+    lambda_identity: NonNegative = 0.5  # times lambda_cycle: an effective identity weight of 5
+    pool_size: NonNegativeInt = 50
     # optimiser and LR policy "linear"
-    lr: float = 2e-4
-    beta1: float = 0.5
-    beta2: float = 0.999
-    n_epochs: int = 100  # epochs at the initial LR
-    n_epochs_decay: int = 100  # epochs of linear decay towards 0
-    iterations_per_epoch: Optional[int] = None  # None: the original's max(|A|, |B|) / batch_size
-    batch_size: int = 1
+    lr: Annotated[float, Range(0, 1, low_open=True)] = 2e-4
+    beta1: Annotated[float, Range(0, 1, high_open=True)] = 0.5
+    beta2: Annotated[float, Range(0, 1, high_open=True)] = 0.999
+    n_epochs: PositiveInt = 100  # epochs at the initial LR
+    n_epochs_decay: NonNegativeInt = 100  # epochs of linear decay towards 0
+    iterations_per_epoch: Optional[PositiveInt] = None  # None: the original's max(|A|, |B|) / batch_size
+    batch_size: Annotated[int, Range(1, 256)] = 1
     # data (base_dataset.py get_transform)
     preprocess: Literal["resize_and_crop", "scale_width_and_crop", "crop"] = "resize_and_crop"
-    load_size: int = 286
-    crop_size: int = 256
+    load_size: Annotated[int, Range(4, 8192)] = 286
+    crop_size: Annotated[int, Range(4, 8192)] = 256
     flip: bool = True
     # logging
-    sample_images: int = 2  # held-out day images in the sample grid (dvclive)
-    sample_every: int = 1  # epochs between sample grids (the last epoch always gets one)
+    sample_images: Annotated[int, Range(0, 64)] = 2  # held-out day images in the sample grid (dvclive)
+    sample_every: PositiveInt = 1  # epochs between sample grids (the last epoch always gets one)
 
     def __post_init__(self) -> None:
         if self.crop_size % 4:
@@ -92,12 +101,16 @@ def _default_targets() -> dict[str, TargetSpec]:
 @dataclass(frozen=True)
 class TranslationConfig:
     source: Literal["train", "precomputed"] = "train"  # precomputed: copy images from precomputed_dir
-    precomputed_dir: str = "data/external/translated"  # <dir>/<dataset>/<target>/<image path of the manifest>
-    seed: int = 0
+    precomputed_dir: FilePath = "data/external/translated"  # <dir>/<dataset>/<target>/<image path of the manifest>
+    seed: Seed = 0
     profile: str = "faithful"
-    profiles: dict[str, GanProfile] = field(default_factory=lambda: {"faithful": GanProfile()})
-    targets: dict[str, TargetSpec] = field(default_factory=_default_targets)
-    translate_batch_size: int = 4  # images per generator call when translating (may change rare pixels by 1/255)
+    profiles: Annotated[dict[str, GanProfile], NonEmpty()] = field(default_factory=lambda: {"faithful": GanProfile()})
+    targets: Annotated[dict[str, TargetSpec], NonEmpty()] = field(default_factory=_default_targets)
+    # images per generator call when translating (may change rare pixels by 1/255)
+    translate_batch_size: Annotated[int, Range(1, 1024)] = 4
+
+    def __post_init__(self) -> None:
+        self.selected()  # params.yaml is valid as a whole, whatever the command
 
     def selected(self, name: str | None = None) -> GanProfile:
         name = name or self.profile
