@@ -608,6 +608,15 @@ def test_absent_chunk_is_skipped_and_counted(tiny_tree, tmp_path):
     assert summary["counts"]["train"]["day-clear"] == {"targets": 4 + 4, "neighbours": 4}
 
 
+def test_a_chunk_the_run_does_not_have_is_a_clear_error(tiny_tree, tmp_path):
+    root = copy_run(tiny_tree, tmp_path / "rc")
+    for kw in ({"train_chunks": (1, 9)}, {"test_chunks": (7,)}):
+        with pytest.raises(DataError, match=r"stereo.timestamps: expected chunks \[(9|7)\] .* got only chunks "
+                                            r"\[1, 2, 3, 4, 5, 6\]"):
+            ex.run_extract(one_run_cfg(**kw), root, "M", tmp_path / "out", workers=1, progress=False)
+        assert not (tmp_path / "out").exists()
+
+
 def test_rnw_test_list_and_released_npy_gt(tiny_tree, tmp_path):
     root = copy_run(tiny_tree, tmp_path / "rc")
     table = frame_times(root)

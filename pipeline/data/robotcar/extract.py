@@ -471,6 +471,12 @@ def _sha256(path: Path) -> str:
 
 def plan_run(run: RunInputs, cfg: RobotCarExtractConfig, excluded: frozenset[int] = frozenset()) -> RunPlan:
     """Train and test rows of one run; ``excluded`` line indices (skipped corrupt PNGs) are left out."""
+    present = {int(c) for c in np.unique(run.chunks)}
+    wanted = set(cfg.train_chunks) | (set(cfg.test_chunks) if run.name not in cfg.test_list else set())
+    if wanted - present:
+        raise DataError(f"{run.folder / STEREO_TIMESTAMPS}: expected chunks {sorted(wanted - present)} "
+                        f"(extract.robotcar.train_chunks / test_chunks), got only chunks {sorted(present)}; "
+                        "fix the chunk lists")
     test, external = _test_frames(run, cfg)
     test = [f for f in test if f.index not in excluded]
     in_train_chunks = np.isin(run.chunks, cfg.train_chunks)
