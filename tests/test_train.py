@@ -325,11 +325,44 @@ def test_train_errors_are_one_line(runner, tiny_robotcar, tmp_path):
     from stages.cli import app
 
     bad = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "o", tmp_path / "c", "--set", "train.profile=nope"))
-    assert bad.exit_code == 1 and "unknown profile 'nope'" in bad.output
+    assert bad.exit_code == 2 and "unknown profile 'nope'" in bad.output  # refused when params.yaml is read
     big = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "o", tmp_path / "c", "--set",
                                          "train.profiles.tiny.steps_per_epoch=null", "--set",
                                          "train.profiles.tiny.batch_size=64"))
     assert big.exit_code == 1 and "no full batch" in big.output
+
+
+@pytest.mark.parametrize("where", ["loss", "gradient"])
+def test_divergence_stops_at_once_keeps_the_last_good_checkpoint_and_says_how_to_continue(
+        runner, tiny_robotcar, tmp_path, monkeypatch, where):
+    """Step 4 of 6 goes non-finite (its loss, or only its gradients): the run stops before applying it, names
+    the step, keeps the step-2 checkpoint untouched and writes no model."""
+    import pipeline.train.loop as loop
+    from stages.cli import app
+
+    real = loop.training_losses
+
+    def poisoned(*args, step, **kwargs):
+        outs = real(*args, step=step, **kwargs)
+        if step == 3:  # the 4th step (0-based)
+            if where == "loss":
+                outs.loss = outs.loss * float("nan")
+                outs.logs["total"] = float("nan")
+            else:  # a finite loss whose backward is not: d sqrt(u)/du at u = 0 is inf, times du/dw = 0 -> nan
+                weight = next(args[1].parameters())  # the depth net
+                outs.loss = outs.loss + torch.sqrt((weight * 0).sum())
+        return outs
+
+    monkeypatch.setattr(loop, "training_losses", poisoned)
+    ckpt = tmp_path / "c"
+    result = runner.invoke(app, _train_args(tiny_robotcar, tmp_path / "o", ckpt))
+    assert result.exit_code == 1, result.output
+    error = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert len(error) == 1 and "step 4: training diverged" in error[0], result.output
+    assert f"{ckpt / 'last.pt'} (step 2), is kept" in error[0] and "train.profiles.tiny.lr" in error[0]
+    state = _state(ckpt / "last.pt")
+    assert state["step"] == 2 and all(torch.isfinite(v).all() for v in state["depth"].values() if v.is_floating_point())
+    assert not (tmp_path / "o" / "model.pt").exists()
 
 
 def test_params_file_parses_with_every_profile():

@@ -57,6 +57,18 @@ SUMMARY_FILE = "train.json"
 RUN_ONLY_KEYS = ("resume", "workers", "threads", "image_cache_mb")
 
 
+class TrainDivergedError(TrainDataError):
+    """A step whose loss or gradients are not finite (names the step, the kept checkpoint and the fix)."""
+
+
+def gradient_norm(optimizer: torch.optim.Optimizer) -> float:
+    """The global L2 norm of every gradient the optimizer would apply (inf or nan when any is not finite)."""
+    grads = [p.grad for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
+    if not grads:
+        return 0.0
+    return float(torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g.detach().float()) for g in grads])))
+
+
 def run_fingerprint_sections(sections: dict[str, Any]) -> dict[str, Any]:
     """``sections`` without :data:`RUN_ONLY_KEYS` (what the resume fingerprint hashes)."""
     return sections | {"train": {k: v for k, v in sections["train"].items() if k not in RUN_ONLY_KEYS}}
@@ -202,6 +214,8 @@ def run_training(
         multiprocessing_context="spawn" if cfg.workers > 0 else None, persistent_workers=False,
     )
 
+    saved = {"step": start if state is not None else 0}  # the step of the checkpoint on disk (0: none)
+
     def save_checkpoint(step: int) -> None:
         save_atomic({
             "fingerprint": fingerprint, "step": step, "depth": depth.state_dict(),
@@ -209,6 +223,16 @@ def run_training(
             "scheduler": scheduler.state_dict(), "rng": rng_state(), "history": history, "params": sections,
             "teacher": teacher.state_dict() if teacher is not None else None,
         }, ckpt_path)
+        saved["step"] = step
+
+    def diverged(at_step: int, what: str) -> TrainDivergedError:
+        """The error of a step whose loss or gradients are not finite: nothing of that step was applied."""
+        where = (f"the last good checkpoint, {ckpt_path} (step {saved['step']}), is kept" if saved["step"] else
+                 f"no checkpoint was written yet (checkpoint_every {prof.checkpoint_every})")
+        return TrainDivergedError(
+            f"step {at_step}: training diverged: {what}; stopped before applying it, {where}. A rerun resumes there "
+            f"and, being deterministic, diverges again: lower train.profiles.{cfg.profile}.lr (a new run) or check "
+            f"the inputs of that step; `--set train.resume=false` starts over.")
 
     live = _open_live(out, resume=state is not None) if info.is_main else None
     bar = None
@@ -234,14 +258,16 @@ def run_training(
                                        params.pose.source, gen, easy_net=teacher if teacher is not None else depth,
                                        step=step)
             optimizer.zero_grad(set_to_none=True)
-            outs.loss.backward()
+            outs.loss.backward()  # (under torchrun this all-reduces: every rank sees non-finite gradients)
+            grad_norm = gradient_norm(optimizer)
+            if not math.isfinite(outs.logs["total"]) or not math.isfinite(grad_norm):
+                what = f"the loss is {outs.logs['total']:.4g} and the gradient norm {grad_norm:.4g}"
+                raise diverged(step + 1, what)
             optimizer.step()
             if teacher is not None:
                 update_teacher(teacher, depth, params.loss.sd_teacher_decay)
             step += 1
             images += batch["hard"].shape[0] * info.world
-            if not math.isfinite(outs.logs["total"]):
-                raise TrainDataError(f"step {step}: the loss is {outs.logs['total']} (lower train lr, or check data)")
             window.append(outs.logs)
             if step % n_batches == 0:
                 scheduler.step()  # end of epoch
