@@ -380,18 +380,55 @@ def _corrupt(kind: str, root: Path, df: pd.DataFrame) -> Path:
     elif kind == "truncated_lidar":
         path = _lidar_file(root, _keyframe(df, "test")["frame_id"])
         _replace(path, path.read_bytes()[:-7])
+    elif kind in ("nan_lidar", "far_lidar"):
+        path = _lidar_file(root, _keyframe(df, "test")["frame_id"])
+        points = np.fromfile(path, dtype=np.float32).reshape(-1, 5)
+        points[3, 1] = np.nan if kind == "nan_lidar" else 3.0e7  # a flipped exponent bit
+        _replace(path, points.tobytes())
+    elif kind == "truncated_table":
+        path = root / VERSION / "sample_data.json"
+        _replace(path, path.read_bytes()[: path.stat().st_size // 2])
+    elif kind in ("pose_without_translation", "pose_with_nan", "zero_intrinsics", "keyframes_out_of_order"):
+        table = {"pose_without_translation": "ego_pose", "pose_with_nan": "ego_pose", "zero_intrinsics":
+                 "calibrated_sensor", "keyframes_out_of_order": "sample_data"}[kind]
+        path = root / VERSION / f"{table}.json"
+        records = json.loads(path.read_text())
+        used = sds[_keyframe(df, "train")["frame_id"]]
+        if kind == "keyframes_out_of_order":  # the second keyframe of a scene dated before the first
+            samples = json.loads((root / VERSION / "sample.json").read_text())
+            cams = {sd["sample_token"]: sd for sd in sds.values() if sd["is_key_frame"] and "CAM_FRONT" in
+                    sd["filename"]}
+            first = next(s for s in samples if s["next"] and s["prev"] == "")
+            earlier = cams[first["token"]]["timestamp"] - 1000
+            for r in records:
+                if r["token"] == cams[first["next"]]["token"]:
+                    r["timestamp"] = earlier
+        else:
+            token = used["ego_pose_token" if table == "ego_pose" else "calibrated_sensor_token"]
+            for r in records:
+                if r["token"] == token:
+                    if kind == "pose_without_translation":
+                        del r["translation"]
+                    elif kind == "pose_with_nan":
+                        r["rotation"][0] = float("nan")
+                    else:
+                        r["camera_intrinsic"] = [[0.0] * 3] * 3
+        _replace(path, json.dumps(records).encode())
     else:  # pragma: no cover
         raise ValueError(kind)
     return path
 
 
-@pytest.mark.parametrize("kind", ["corrupt_image", "missing_image", "truncated_lidar"])
+@pytest.mark.parametrize("kind", ["corrupt_image", "missing_image", "truncated_lidar", "nan_lidar", "far_lidar",
+                                  "truncated_table", "pose_without_translation", "pose_with_nan", "zero_intrinsics",
+                                  "keyframes_out_of_order"])
 def test_bad_file_raises_naming_it_and_writes_nothing(kind, extracted, bad_tree, tmp_path):
     path = _corrupt(kind, bad_tree, extracted[1])
     out = tmp_path / "out"
     with pytest.raises(DataError, match=re.escape(str(path))) as info:
         ex.run_extract(CFG, bad_tree, out, workers=1, progress=False)
-    assert "\n" not in str(info.value) and str(info.value).startswith(f"{path}: expected")
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(f"{path}: ") and "expected" in message, message
     assert not (out / ex.MANIFEST_FILE).exists()
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
 

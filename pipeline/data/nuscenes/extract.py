@@ -189,10 +189,64 @@ class Frame:
     lidar_token: str | None  # the sample's LIDAR_TOP keyframe (targets)
 
 
+def _table_path(nusc, table: str) -> Path:
+    return Path(nusc.dataroot) / nusc.version / f"{table}.json"
+
+
+def _numbers(nusc, table: str, record: Mapping[str, Any], field_name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """``record[field_name]`` as a finite float array of ``shape``; DataError naming the table file and token."""
+    where = f"{_table_path(nusc, table)}: record {record.get('token', '?')}"
+    if field_name not in record:
+        raise DataError(f"{where}: expected a '{field_name}' field, got none")
+    try:
+        value = np.asarray(record[field_name], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataError(f"{where}: expected '{field_name}' as numbers of shape {list(shape)}, "
+                        f"got {record[field_name]!r:.80}") from None
+    if value.shape != shape or not np.isfinite(value).all():
+        raise DataError(f"{where}: expected '{field_name}' as finite numbers of shape {list(shape)}, "
+                        f"got {record[field_name]!r:.80}")
+    return value
+
+
+def checked_records(nusc, sd: Mapping[str, Any]) -> tuple[dict, dict]:
+    """The calibrated_sensor and ego_pose records of a sample_data record, with every field make_frame reads
+    validated (formats.md B3): unit-normable rotations, finite translations, a camera matrix with positive
+    focal lengths, a positive image size, an integer timestamp."""
+    where = f"{_table_path(nusc, 'sample_data')}: record {sd.get('token', '?')}"
+    for key in ("calibrated_sensor_token", "ego_pose_token", "timestamp", "filename", "width", "height"):
+        if key not in sd:
+            raise DataError(f"{where}: expected a '{key}' field, got none")
+    if not isinstance(sd["timestamp"], int) or isinstance(sd["timestamp"], bool):
+        raise DataError(f"{where}: expected an integer 'timestamp' (microseconds), got {sd['timestamp']!r}")
+    if not all(isinstance(sd[k], int) and sd[k] > 0 for k in ("width", "height")):
+        raise DataError(f"{where}: expected a positive integer width and height, got {sd['width']!r}, {sd['height']!r}")
+    records = {}
+    for table, key in (("calibrated_sensor", "calibrated_sensor_token"), ("ego_pose", "ego_pose_token")):
+        try:
+            records[table] = nusc.get(table, sd[key])
+        except KeyError:
+            raise DataError(f"{_table_path(nusc, table)}: expected the record {sd[key]} (named by sample_data "
+                            f"{sd.get('token', '?')}), got no such token") from None
+        rotation = _numbers(nusc, table, records[table], "rotation", (4,))
+        if not 0.5 < np.linalg.norm(rotation) < 2.0:
+            raise DataError(f"{_table_path(nusc, table)}: record {records[table].get('token', '?')}: expected a "
+                            f"unit quaternion 'rotation' (w, x, y, z), got norm {np.linalg.norm(rotation):.3g}")
+        _numbers(nusc, table, records[table], "translation", (3,))
+    k = _numbers(nusc, "calibrated_sensor", records["calibrated_sensor"], "camera_intrinsic", (3, 3))
+    if not (k[0, 0] > 0 and k[1, 1] > 0 and k[2, 2] == 1):
+        raise DataError(f"{_table_path(nusc, 'calibrated_sensor')}: record {records['calibrated_sensor'].get('token')}"
+                        f": expected a camera matrix with fx, fy > 0 and K[2][2] = 1, got {k.tolist()}")
+    return records["calibrated_sensor"], records["ego_pose"]
+
+
 def make_frame(nusc, token: str, scene: str, split: str, condition: str, target: bool, lidar: str | None) -> Frame:
-    sd = nusc.get("sample_data", token)
-    cs = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
-    ep = nusc.get("ego_pose", sd["ego_pose_token"])
+    try:
+        sd = nusc.get("sample_data", token)
+    except KeyError:
+        raise DataError(f"{_table_path(nusc, 'sample_data')}: expected the record {token} (scene {scene}), "
+                        "got no such token") from None
+    cs, ep = checked_records(nusc, sd)
     return Frame(
         token=token,
         scene=scene,
@@ -216,12 +270,25 @@ def plan_scene(nusc, scene: Mapping[str, Any], split: str) -> list[Frame]:
     condition = condition_from_description(scene["description"])
     keyframes: list[tuple[str, str | None]] = []
     token = scene["first_sample_token"]
+    seen: set[str] = set()
     while token:
-        sample = nusc.get("sample", token)
+        if token in seen:
+            raise DataError(f"{_table_path(nusc, 'sample')}: expected the samples of scene {scene['name']} to form a "
+                            f"chain, got a loop at sample {token}")
+        seen.add(token)
+        try:
+            sample = nusc.get("sample", token)
+        except KeyError:
+            raise DataError(f"{_table_path(nusc, 'sample')}: expected sample {token} (scene {scene['name']}), got no "
+                            "such token") from None
         if CAM_CHANNEL in sample["data"]:
             keyframes.append((sample["data"][CAM_CHANNEL], sample["data"].get(LIDAR_CHANNEL)))
         token = sample["next"]
     frames = {cam: make_frame(nusc, cam, scene["name"], split, condition, True, lidar) for cam, lidar in keyframes}
+    times = [frames[cam].timestamp_us for cam, _ in keyframes]
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise DataError(f"{_table_path(nusc, 'sample_data')}: expected the {CAM_CHANNEL} keyframes of scene "
+                        f"{scene['name']} in increasing time along the sample chain, got them out of order")
     for cam, _ in keyframes:
         for nb in (frames[cam].prev, frames[cam].next):
             if nb and nb not in frames:
@@ -445,6 +512,23 @@ def load_nuscenes(root: Path, version: str):
         return NuScenes(version=version, dataroot=str(root), verbose=False)
     except FileNotFoundError as e:
         raise DataError(f"{e.filename}: expected a nuScenes table (formats.md B2), got no file") from None
+    except json.JSONDecodeError:
+        raise DataError(_first_invalid_table(table_root)) from None
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        # the devkit indexes the tables on load: a record without a field it needs, or of the wrong type
+        raise DataError(f"{table_root}: expected the nuScenes tables of formats.md B2, got a record the devkit "
+                        f"cannot index ({type(e).__name__}: {e})") from None
+
+
+def _first_invalid_table(table_root: Path) -> str:
+    """The message for the first table of ``table_root`` that is not valid JSON (only on the error path: real
+    tables are large)."""
+    for path in sorted(table_root.glob("*.json")):
+        try:
+            json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            return f"{path}: expected a JSON table (formats.md B2), got invalid JSON ({e})"
+    return f"{table_root}: expected JSON tables (formats.md B2), got one the devkit cannot parse"
 
 
 def make_tasks(nusc, frames: Sequence[Frame], root: Path, out: Path, cfg: NuScenesExtractConfig) -> list[FrameTask]:

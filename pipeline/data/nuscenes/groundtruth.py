@@ -91,10 +91,15 @@ def projection_records(nusc, lidar_token: str, camera_token: str) -> RecordTable
     return RecordTables(nusc.dataroot, tables)
 
 
+#: a LIDAR_TOP coordinate beyond this is corrupt data, not a return (HDL-32E: ~100 m; formats.md B4)
+LIDAR_PLAUSIBLE_RANGE_M = 1000.0
+
+
 def check_lidar_file(path: Path) -> None:
     """DataError unless ``path`` is a ``.pcd.bin`` whose size is a whole number of 20-byte points (B4).
 
-    The devkit would ``reshape((-1, 5))`` a truncated file into a ValueError that names no file."""
+    The devkit would ``reshape((-1, 5))`` a truncated file into a ValueError that names no file; NaN, inf
+    or absurdly distant coordinates (a bit flip in an exponent) are refused too."""
     if not path.is_file():
         raise DataError(f"{path}: expected a LIDAR_TOP .pcd.bin file, got no file")
     size = path.stat().st_size
@@ -103,6 +108,14 @@ def check_lidar_file(path: Path) -> None:
             f"{path}: expected float32 x{LIDAR_VALUES_PER_POINT} points (size a positive multiple of "
             f"{LIDAR_POINT_BYTES} bytes), got {size} bytes"
         )
+    xyz = np.fromfile(path, dtype=np.float32).reshape(-1, LIDAR_VALUES_PER_POINT)[:, :3]
+    bad = ~np.isfinite(xyz).all(axis=1)
+    if bad.any():
+        raise DataError(f"{path}: expected finite point coordinates, got {int(bad.sum())} points with NaN or inf")
+    far = float(np.abs(xyz).max()) if len(xyz) else 0.0
+    if far > LIDAR_PLAUSIBLE_RANGE_M:
+        raise DataError(f"{path}: expected points within {LIDAR_PLAUSIBLE_RANGE_M:g} m of the sensor (an HDL-32E "
+                        f"reaches ~100 m), got a coordinate of {far:.4g} m")
 
 
 def project_lidar(
