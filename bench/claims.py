@@ -3,9 +3,9 @@
     .venv/bin/python bench/claims.py                       # the b-* experiments (reports/bench_claims.md)
     .venv/bin/python bench/claims.py --role full=my-full --role baseline=my-base --out /tmp/claims.md
 
-Reads committed DVC experiments (``dvc exp show``): each role of :data:`pipeline.evaluation.claims.ROLES`
-names one experiment (``--role ROLE=EXPERIMENT``; defaults: the ``b-*`` names the queue commands below
-use). For each dataset it takes the rows whose ``metrics/<dataset>.json`` that experiment really produced
+Reads committed DVC experiments (their ``refs/exps`` commits, with git): each role of
+:data:`pipeline.evaluation.claims.ROLES` names one experiment (``--role ROLE=EXPERIMENT``; defaults: the
+``b-*`` names the queue commands below use). For each dataset it takes the rows whose ``metrics/<dataset>.json`` that experiment really produced
 (its model block matches the experiment's params; an experiment run with targets of the other dataset
 only carries the workspace's metrics and is left out), and writes
 
@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 from pipeline.config.loader import load_params  # noqa: E402
 from pipeline.evaluation.claims import ROLES, ClaimResult, evaluate_claims, paper_claims  # noqa: E402
-from pipeline.evaluation.experiments import dvc_exp_show, experiment_rows, per_image_table  # noqa: E402
+from pipeline.evaluation.experiments import per_image_table  # noqa: E402
 from pipeline.models.summary import parameter_summary  # noqa: E402
 
 DEFAULT_ROLES = {"md2_day": "b-t1-md2-day", "baseline": "b-t3-baseline", "with_sd": "b-t3-with-sd",
@@ -101,6 +101,33 @@ def _prompt_module(params: dict) -> str:
     if not _get(params, "model.gcpa"):
         return "none"
     return str(_get(params, "model.prompt"))
+
+
+def experiment_refs() -> dict[str, str]:
+    """Experiment name -> commit, from the ``refs/exps`` namespace DVC keeps (the last one wins for a name)."""
+    out = subprocess.run(["git", "for-each-ref", "refs/exps", "--format=%(objectname) %(refname)"],
+                         capture_output=True, text=True, cwd=ROOT, check=True)
+    refs = {}
+    for line in out.stdout.splitlines():
+        sha, ref = line.split(" ", 1)
+        refs[ref.rsplit("/", 1)[-1]] = sha
+    return refs
+
+
+def experiment_row(name: str, rev: str) -> dict:
+    """``{name, rev, params, metrics}`` of one experiment commit, read with git (params.yaml and every JSON
+    under metrics/ as committed): the rows ``dvc exp show`` would give, without walking every commit."""
+    params = yaml.safe_load(_git_show(rev, "params.yaml") or "{}")
+    listing = subprocess.run(["git", "ls-tree", "-r", "--name-only", rev, "metrics/"], capture_output=True,
+                             text=True, cwd=ROOT, check=True).stdout.split()
+    metrics = {}
+    for path in listing:
+        if path.endswith(".json"):
+            try:
+                metrics[path] = json.loads(_git_show(rev, path) or "{}")
+            except json.JSONDecodeError:
+                continue
+    return {"name": name, "rev": rev, "params": params, "metrics": metrics}
 
 
 def _git_show(rev: str, path: str) -> str | None:
@@ -368,8 +395,8 @@ def main() -> None:
         targets[role] = t
     cfg = load_params(args.params)
     base_params = yaml.safe_load(args.params.read_text())
-    by_name = {r["name"]: r for r in experiment_rows(dvc_exp_show(["-A"]))}
-    rows = {role: by_name[name] for role, name in roles.items() if name in by_name}
+    refs = experiment_refs()
+    rows = {role: experiment_row(name, refs[name]) for role, name in roles.items() if name in refs}
     missing = sorted(set(roles) - set(rows))
     confidence, resamples, seed = cfg.eval.confidence, cfg.eval.bootstrap_resamples, cfg.eval.bootstrap_seed
     lines, sections = header(rows), {}

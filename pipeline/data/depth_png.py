@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.data.errors import DataError
+from pipeline.data.errors import DataError, truncated_image
 
 #: value = round(depth * DEPTH_PNG_SCALE); 0 = invalid.
 DEPTH_PNG_SCALE = 256.0
@@ -60,7 +60,8 @@ def decode_depth_png(path: str | Path) -> np.ndarray:
     if data is None:
         raise DataError(f"{p}: expected a 16-bit depth PNG, got no such file")
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if img is None or img.dtype != np.uint16 or img.ndim != 2:
-        what = "an undecodable file" if img is None else f"dtype {img.dtype} shape {img.shape}"
+    cut = truncated_image(data) if img is not None else None
+    if img is None or img.dtype != np.uint16 or img.ndim != 2 or cut:
+        what = "an undecodable file" if img is None else cut or f"dtype {img.dtype} shape {img.shape}"
         raise DataError(f"{p}: expected a single-channel 16-bit depth PNG (depth * 256), got {what}")
     return (img.astype(np.float32) / np.float32(DEPTH_PNG_SCALE)).astype(np.float32)

@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.data.errors import DataError
+from pipeline.data.errors import DataError, truncated_image
 
 #: uint8 full scale
 MAX_PIXEL_VALUE = 255.0
@@ -28,6 +28,9 @@ def read_bgr(path: str | Path, kind: str = "PNG/JPEG image") -> np.ndarray:
     image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
     if image is None:
         raise DataError(f"{path}: expected a decodable {kind}, got {data.size} undecodable bytes")
+    cut = truncated_image(data)
+    if cut:
+        raise DataError(f"{path}: expected a complete {kind}, got {cut}")
     return image
 
 

@@ -49,7 +49,7 @@ from tqdm import tqdm
 
 from pipeline.config import ConfigError, CropSetting, RobotCarExtractConfig, to_dict
 from pipeline.data import depth_png, manifest
-from pipeline.data.errors import DataError
+from pipeline.data.errors import DataError, truncated_image
 from pipeline.data.robotcar import groundtruth as gtm
 from pipeline.data.robotcar import raw, splits
 from pipeline.data.robotcar.intrinsics import (
@@ -164,6 +164,9 @@ def decode_raw_png(path: Path) -> np.ndarray:
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if img is None:
         raise raw.RobotCarFormatError(f"{path}: expected a readable PNG, got an undecodable file of {data.size} bytes")
+    cut = truncated_image(data)
+    if cut:
+        raise raw.RobotCarFormatError(f"{path}: expected a complete Bayer PNG, got {cut}")
     if img.ndim != 2 or img.dtype != np.uint8 or img.shape != (UNDISTORTED_HEIGHT, UNDISTORTED_WIDTH):
         raise raw.RobotCarFormatError(
             f"{path}: expected an 8-bit single-channel {UNDISTORTED_WIDTH}x{UNDISTORTED_HEIGHT} Bayer PNG, "

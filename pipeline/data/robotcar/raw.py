@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.data.errors import DataError
+from pipeline.data.errors import DataError, truncated_image
 from pipeline.geometry.rotations import matrices_to_quats_wxyz, quats_wxyz_to_matrices, slerp
 from pipeline.geometry.transforms import se3_from_xyzrpy
 
@@ -375,6 +375,9 @@ def load_stereo_image(path: PathLike, map_x: np.ndarray | None, map_y: np.ndarra
     raw = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if raw is None:
         raise RobotCarFormatError(f"{p}: expected a readable PNG, got an undecodable file of {data.size} bytes")
+    cut = truncated_image(data)
+    if cut:
+        raise RobotCarFormatError(f"{p}: expected a complete Bayer PNG, got {cut}")
     if raw.ndim != 2 or raw.dtype != np.uint8:
         raise RobotCarFormatError(
             f"{p}: expected an 8-bit single-channel Bayer PNG, got dtype {raw.dtype} shape {raw.shape}"
