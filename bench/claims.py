@@ -6,8 +6,9 @@
 Reads committed DVC experiments (their ``refs/exps`` commits, with git): each role of
 :data:`pipeline.evaluation.claims.ROLES` names one experiment (``--role ROLE=EXPERIMENT``; defaults: the
 ``b-*`` names the queue commands below use). For each dataset it takes the rows whose
-``metrics/<dataset>.json`` that experiment really produced (its model block matches the experiment's params; an experiment run with targets of the other dataset
-only carries the workspace's metrics and is left out), and writes
+``metrics/<dataset>.json`` that experiment really produced (its model block matches the experiment's
+params; an experiment run with targets of the other dataset only carries the workspace's metrics and is
+left out), and writes
 
 * one table per dataset: every row's abs_rel and a1 with their 95 % bootstrap intervals per condition at
   the primary cap, the trivial baselines, the depth net's parameters, and the CPU cost (train and evaluate
