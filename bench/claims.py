@@ -155,12 +155,28 @@ def cached_file(rev: str, out_path: str, relpath: str) -> Path | None:
     return None
 
 
-def test_set(rev: str, dataset: str) -> dict:
-    """Test frames per condition, and (RobotCar) the metres of street they span / (nuScenes) test scenes."""
+def test_clusters(frames: pd.DataFrame, stretch_frames: int) -> dict[str, str]:
+    """Test frame id -> cluster: its scene when a test sequence is a scene (nuScenes: several per
+    condition), else a stretch of ``stretch_frames`` consecutive test frames of its run (RobotCar)."""
+    test = frames[(frames["split"] == "test") & (frames["role"] == "target")].sort_values("timestamp_us")
+    out = {}
+    for (cond, seq), group in test.groupby(["condition", "sequence"]):
+        scenes = test[test["condition"] == cond]["sequence"].nunique() > 1
+        for rank, fid in enumerate(group["frame_id"].astype(str)):
+            out[fid] = f"{seq}" if scenes else f"{seq}/{rank // stretch_frames}"
+    return out
+
+
+def interim_frames(rev: str, dataset: str) -> pd.DataFrame | None:
     f = cached_file(rev, f"data/interim/{dataset}", "frames.parquet")
-    if f is None:
+    return pd.read_parquet(f) if f is not None else None
+
+
+def test_set(frames: pd.DataFrame | None) -> dict:
+    """Test frames per condition, and (RobotCar) the metres of street they span / (nuScenes) test scenes."""
+    if frames is None:
         return {}
-    frames = pd.read_parquet(f)
+    dataset = str(frames["dataset"].iloc[0])
     test = frames[(frames["split"] == "test") & (frames["role"] == "target")]
     train = frames[(frames["split"] == "train") & (frames["role"] == "target")]
     out: dict = {"train_targets": {c: int(n) for c, n in train.groupby("condition").size().items()}}
@@ -206,7 +222,7 @@ def parameters(params: dict, base_cfg) -> int:
 
 
 def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg, targets: dict[str, str],
-                    confidence: float, resamples: int, seed: int) -> tuple[list[str], dict]:
+                    confidence: float, resamples: int, seed: int, stretch_frames: int) -> tuple[list[str], dict]:
     spec = DATASETS[dataset]
     cap = f"{spec['cap']}m"
     present = {role: row for role, row in rows.items() if scored_by(row, dataset)}
@@ -220,8 +236,12 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
     conditions = [c for c in metrics0 if isinstance(metrics0[c], dict) and cap in metrics0[c]]
     conditions = [spec["day"]] + [c for c in conditions if c != spec["day"]] if spec["day"] in conditions \
         else conditions
-    ts = test_set(first["rev"], dataset)
+    frames = interim_frames(first["rev"], dataset)
+    ts = test_set(frames)
     out["test_set"] = ts
+    clusters = test_clusters(frames, stretch_frames) if frames is not None else None
+    if clusters:
+        out["clusters"] = len(set(clusters.values()))
     if ts:
         parts = []
         for c in conditions:
@@ -277,11 +297,14 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
     # claims
     challenging = [c for c in conditions if c != spec["day"]]
     results = evaluate_claims(paper_claims(challenging, spec["day"], roles=tuple(tables)), tables, spec["cap"],
-                              confidence=confidence, resamples=resamples, seed=seed)
+                              confidence=confidence, resamples=resamples, seed=seed, clusters=clusters)
+    unit = ("scenes" if dataset == "nuscenes" else f"stretches of {stretch_frames} consecutive test frames")
     lines += ["", f"### {dataset}: the paper's claims, read from the intervals", "",
-              f"Verdict from abs_rel at {cap}: the {100 * confidence:g} % paired-bootstrap interval of the per-image "
-              "difference over the shared test images (unpaired for day vs night), a1 beside it as evidence "
-              "(`pipeline/evaluation/claims.py`).", ""]
+              f"Verdict from abs_rel at {cap}: the {100 * confidence:g} % interval of the per-image difference over "
+              f"the shared test images (paired; unpaired for day vs night), from a cluster bootstrap over {unit}"
+              f" ({out.get('clusters', '?')} clusters over all conditions): images of one stretch or scene are "
+              "correlated, so the image-level interval (shown after `images:`) is optimistic. a1's difference "
+              "is evidence beside it (`pipeline/evaluation/claims.py`).", ""]
     lines += claim_lines(results)
     out["claims"] = [claim_json(r) for r in results]
     cost = shared_cost(first, dataset)
@@ -299,6 +322,8 @@ def claim_lines(results: list[ClaimResult]) -> list[str]:
             continue
         evidence = "; ".join(
             f"{c.comparison.describe()}: abs_rel {_fmt_diff(c.difference)}"
+            + (f" (images: [{c.image_level.interval.low:+.3f}, {c.image_level.interval.high:+.3f}])"
+               if c.image_level is not None else "")
             + "".join(f", {m} {_fmt_diff(d)}" for m, d in c.secondary.items()) + f" -> {c.verdict}"
             for c in r.results)
         lines.append(f"- {r.claim.text}: **{r.verdict}**. {evidence}")
@@ -310,6 +335,7 @@ def claim_json(r: ClaimResult) -> dict:
             "comparisons": [{"comparison": c.comparison.describe(), "metric": c.metric, "difference": c.difference.mean,
                              "interval": c.difference.interval.as_list(), "images": c.difference.images,
                              "verdict": c.verdict,
+                             "image_level_interval": c.image_level.interval.as_list() if c.image_level else None,
                              "secondary": {m: {"difference": d.mean, "interval": d.interval.as_list()}
                                            for m, d in c.secondary.items()}} for c in r.results]}
 
@@ -380,6 +406,8 @@ def main() -> None:
     ap.add_argument("--notes", type=Path, default=ROOT / "reports" / "bench_claims_notes.md",
                     help="hand-written discussion appended to the report when the file exists")
     ap.add_argument("--json", type=Path, default=ROOT / "reports" / "bench_claims.json")
+    ap.add_argument("--stretch-frames", type=int, default=10,
+                    help="RobotCar: consecutive test frames per bootstrap cluster (10 at test_stride 10: ~60 m)")
     ap.add_argument("--targets", action="append", default=[], metavar="ROLE=TARGETS",
                     help="stage targets a row was queued with (shown in its command line), e.g. "
                          "'md2_day=train@robotcar evaluate@robotcar'")
@@ -402,7 +430,8 @@ def main() -> None:
     confidence, resamples, seed = cfg.eval.confidence, cfg.eval.bootstrap_resamples, cfg.eval.bootstrap_seed
     lines, sections = header(rows), {}
     for dataset in DATASETS:
-        part, data = dataset_section(dataset, rows, base_params, cfg, targets, confidence, resamples, seed)
+        part, data = dataset_section(dataset, rows, base_params, cfg, targets, confidence, resamples, seed,
+                                     args.stretch_frames)
         lines += part
         sections[dataset] = data
     lines += ["## Cost of GCPA", ""] + cost_claim(sections, cfg) + [""]

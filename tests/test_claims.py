@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.evaluation.bootstrap import Interval, PairedDifference, unpaired_difference
+from pipeline.evaluation.bootstrap import (Interval, PairedDifference, cluster_resampled_means, paired_difference,
+                                           unpaired_difference)
 from pipeline.evaluation.claims import (
     DOES_NOT_HOLD,
     HOLDS,
@@ -130,3 +131,43 @@ def test_claim_text_and_keys_are_unique():
     claims = paper_claims(["night", "rain"], "day-clear")
     assert len({c.key for c in claims}) == len(claims)
     assert all(isinstance(c, Claim) and c.comparisons for c in claims)
+
+
+def test_cluster_bootstrap_known_answers():
+    values = np.array([1.0, 1.0, 3.0, 3.0, 3.0])
+    # one cluster: every resample is the full set -> the mean exactly
+    assert np.allclose(cluster_resampled_means(values, ["a"] * 5, 50, 0), values.mean())
+    # two clusters of constant values: each resample's mean is a size-weighted mix of 1 and 3
+    means = cluster_resampled_means(values, ["a", "a", "b", "b", "b"], 400, 0)
+    assert set(np.round(means, 6)) <= {1.0, 3.0, round(11 / 5, 6)}
+    assert {1.0, 3.0} <= set(np.round(means, 6))
+    with pytest.raises(ValueError, match="one cluster label per value"):
+        cluster_resampled_means(values, ["a"] * 4, 10, 0)
+
+
+def test_clustered_differences_are_wider_than_image_level_ones():
+    rng = np.random.default_rng(5)
+    shift = np.repeat(rng.normal(0, 0.02, 10), 20)  # 10 stretches of 20 frames that move together
+    a = rng.uniform(0.1, 0.3, 200)
+    b = a - 0.004 + shift + rng.normal(0, 0.002, 200)
+    labels = np.repeat(np.arange(10), 20)
+    iid = paired_difference(a, b, 0.95, 1000, 0)
+    clustered = paired_difference(a, b, 0.95, 1000, 0, clusters=labels)
+    assert (clustered.interval.high - clustered.interval.low) > 3 * (iid.interval.high - iid.interval.low)
+
+
+def test_claims_with_clusters_decide_from_the_cluster_interval():
+    rng = np.random.default_rng(2)
+    base = rng.uniform(0.2, 0.3, 40)
+    wobble = np.repeat(rng.normal(0, 0.03, 4), 10)  # 4 scenes, a scene-level effect much larger than the gain
+    tables = {"baseline": _table({"night": base}), "with_sd": _table({"night": base - 0.01 + wobble})}
+    clusters = {f"night-{i}": i // 10 for i in range(40)}
+    comparison = Comparison("with_sd", "night", y="baseline")
+    plain = compare_one(comparison, tables, 60, "abs_rel", (), 0.95, 1000, 0)
+    clustered = compare_one(comparison, tables, 60, "abs_rel", (), 0.95, 1000, 0, clusters=clusters)
+    assert clustered.image_level is not None and plain.image_level is None
+    assert clustered.image_level.interval == plain.difference.interval
+    assert clustered.difference.interval.high - clustered.difference.interval.low > \
+        plain.difference.interval.high - plain.difference.interval.low
+    with pytest.raises(ValueError, match="no cluster label"):
+        compare_one(comparison, tables, 60, "abs_rel", (), 0.95, 100, 0, clusters={"night-0": 0})

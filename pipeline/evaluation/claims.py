@@ -10,6 +10,11 @@ read from the interval of its difference in the primary metric:
 * **does not hold** when it excludes 0 on the other side,
 * **cannot be decided at this size** otherwise (the test set is too small to tell the two apart).
 
+Images of one drive are correlated (neighbouring frames of a stretch of street, the keyframes of one
+scene), so an image-level bootstrap is optimistic. Given ``clusters`` (frame id -> a stretch or scene
+label) the deciding interval is a cluster bootstrap's (whole clusters resampled), and the image-level
+interval is reported beside it.
+
 A claim of several comparisons (``Full is best at night``: better than every other row) holds when every
 comparison holds, does not hold when any does not, and cannot be decided otherwise. The secondary metric's
 difference (a1) is carried beside each comparison as evidence but does not change the verdict, so one
@@ -19,7 +24,7 @@ metric decides and nothing is picked after the fact.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Hashable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -74,6 +79,7 @@ class ComparisonResult:
     difference: PairedDifference  # x - y (paired) or x@condition - x@than (unpaired), in metric units
     verdict: str
     secondary: dict[str, PairedDifference]  # the same difference in other metrics (evidence only)
+    image_level: PairedDifference | None = None  # with clusters: the image-level interval, for comparison
 
 
 @dataclass(frozen=True)
@@ -115,14 +121,26 @@ def _values(table: pd.DataFrame, condition: str, cap_m: float, metric: str) -> p
     return rows.set_index(rows["frame_id"].astype(str))[metric].sort_index()
 
 
+def _labels(clusters: Mapping[str, Hashable] | None, index: pd.Index) -> list | None:
+    if clusters is None:
+        return None
+    missing = [i for i in index if i not in clusters]
+    if missing:
+        raise ValueError(f"no cluster label for {len(missing)} test images (e.g. {missing[0]})")
+    return [clusters[i] for i in index]
+
+
 def compare_one(
     comparison: Comparison, tables: Mapping[str, pd.DataFrame], cap_m: float, metric: str,
     secondary: Sequence[str], confidence: float, resamples: int, seed: int,
+    clusters: Mapping[str, Hashable] | None = None,
 ) -> ComparisonResult:
     """One comparison on the per-image tables (``frame_id, condition, cap_m, <metrics>``) of its experiments.
     Paired comparisons use the images both experiments scored; they must be the same set (a benchmark whose
-    rows saw different test images cannot be read pairwise)."""
-    diffs = {}
+    rows saw different test images cannot be read pairwise). With ``clusters`` (frame id -> label: a scene,
+    a stretch of street) the interval that decides is a cluster bootstrap's; the image-level one is kept
+    beside it (``image_level``)."""
+    diffs, image_level = {}, None
     for m in (metric, *secondary):
         xs = _values(tables[comparison.x], comparison.condition, cap_m, m)
         if xs.empty:
@@ -132,23 +150,31 @@ def compare_one(
             if set(xs.index) != set(ys.index):
                 raise ValueError(f"{comparison.x} and {comparison.y} scored different {comparison.condition} "
                                  f"images ({len(xs)} vs {len(ys)}, {len(set(xs.index) ^ set(ys.index))} unshared)")
-            diffs[m] = paired_difference(ys.to_numpy(float), xs.loc[ys.index].to_numpy(float), confidence, resamples,
-                                         seed)
+            a, b = ys.to_numpy(float), xs.loc[ys.index].to_numpy(float)
+            diffs[m] = paired_difference(a, b, confidence, resamples, seed, _labels(clusters, ys.index))
+            if m == metric and clusters is not None:
+                image_level = paired_difference(a, b, confidence, resamples, seed)
         else:
             base = _values(tables[comparison.x], comparison.than, cap_m, m)
             if base.empty:
                 raise ValueError(f"{comparison.x} has no {comparison.than} images at {cap_m:g} m")
-            diffs[m] = unpaired_difference(base.to_numpy(float), xs.to_numpy(float), confidence, resamples, seed)
+            a, b = base.to_numpy(float), xs.to_numpy(float)
+            diffs[m] = unpaired_difference(a, b, confidence, resamples, seed, _labels(clusters, base.index),
+                                           _labels(clusters, xs.index))
+            if m == metric and clusters is not None:
+                image_level = unpaired_difference(a, b, confidence, resamples, seed)
     # paired: claimed "x better than y" -> the difference x - y has the sign of the metric's orientation;
     # unpaired: claimed "x worse at condition" -> the opposite sign
     claimed = ORIENTATION[metric] * (1 if comparison.paired else -1)
     verdict = directional_verdict(diffs[metric], claimed)
-    return ComparisonResult(comparison, metric, diffs[metric], verdict, {m: diffs[m] for m in secondary})
+    return ComparisonResult(comparison, metric, diffs[metric], verdict, {m: diffs[m] for m in secondary},
+                            image_level)
 
 
 def evaluate_claims(
     claims: Sequence[Claim], tables: Mapping[str, pd.DataFrame], cap_m: float, metric: str = "abs_rel",
     secondary: Sequence[str] = ("a1",), confidence: float = 0.95, resamples: int = 2000, seed: int = 0,
+    clusters: Mapping[str, Hashable] | None = None,
 ) -> list[ClaimResult]:
     """Every claim whose experiments were all run gets a verdict; the others are returned with ``missing``
     set and the verdict ``not run``."""
@@ -159,7 +185,7 @@ def evaluate_claims(
         if missing:
             out.append(ClaimResult(claim, "not run", (), missing))
             continue
-        results = tuple(compare_one(c, tables, cap_m, metric, secondary, confidence, resamples, seed)
+        results = tuple(compare_one(c, tables, cap_m, metric, secondary, confidence, resamples, seed, clusters)
                         for c in claim.comparisons)
         out.append(ClaimResult(claim, combine([r.verdict for r in results]), results, ()))
     return out
