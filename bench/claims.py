@@ -302,9 +302,10 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
     lines += ["", f"### {dataset}: the paper's claims, read from the intervals", "",
               f"Verdict from abs_rel at {cap}: the {100 * confidence:g} % interval of the per-image difference over "
               f"the shared test images (paired; unpaired for day vs night), from a cluster bootstrap over {unit}"
-              f" ({out.get('clusters', '?')} clusters over all conditions): images of one stretch or scene are "
-              "correlated, so the image-level interval (shown after `images:`) is optimistic. a1's difference "
-              "is evidence beside it (`pipeline/evaluation/claims.py`).", ""]
+              f" ({out.get('clusters', '?')} clusters over all conditions; images of one stretch or scene are "
+              "correlated) and from the image-level bootstrap (after `images:`): a comparison is decided only "
+              "when both intervals exclude 0 on the same side. a1's difference is evidence beside it "
+              "(`pipeline/evaluation/claims.py`).", ""]
     lines += claim_lines(results)
     out["claims"] = [claim_json(r) for r in results]
     cost = shared_cost(first, dataset)

@@ -4,8 +4,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.evaluation.bootstrap import (Interval, PairedDifference, cluster_resampled_means, paired_difference,
-                                           unpaired_difference)
+from pipeline.evaluation.bootstrap import (
+    Interval,
+    PairedDifference,
+    cluster_resampled_means,
+    paired_difference,
+    unpaired_difference,
+)
 from pipeline.evaluation.claims import (
     DOES_NOT_HOLD,
     HOLDS,
@@ -171,3 +176,17 @@ def test_claims_with_clusters_decide_from_the_cluster_interval():
         plain.difference.interval.high - plain.difference.interval.low
     with pytest.raises(ValueError, match="no cluster label"):
         compare_one(comparison, tables, 60, "abs_rel", (), 0.95, 100, 0, clusters={"night-0": 0})
+
+
+def test_with_clusters_both_intervals_must_agree():
+    rng = np.random.default_rng(9)
+    base = rng.uniform(0.2, 0.3, 40)
+    # a gain in one half (scene), a smaller loss in the other: image-level decided, 2 clusters not
+    gain = np.concatenate([np.full(20, -0.02), np.full(20, 0.005)]) + rng.normal(0, 0.001, 40)
+    tables = {"baseline": _table({"night": base}), "with_sd": _table({"night": base + gain})}
+    comparison = Comparison("with_sd", "night", y="baseline")
+    plain = compare_one(comparison, tables, 60, "abs_rel", (), 0.95, 2000, 0)
+    assert plain.verdict == HOLDS
+    one_cluster_per_half = {f"night-{i}": i // 20 for i in range(40)}
+    clustered = compare_one(comparison, tables, 60, "abs_rel", (), 0.95, 2000, 0, clusters=one_cluster_per_half)
+    assert clustered.verdict == UNDECIDED  # 2 clusters: one with the gain, one without

@@ -433,6 +433,16 @@ def test_bad_file_raises_naming_it_and_writes_nothing(kind, extracted, bad_tree,
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
 
 
+def test_missing_map_masks_are_one_line(bad_tree, tmp_path):
+    masks = sorted((bad_tree / "maps").glob("*.png"))
+    assert masks
+    masks[0].unlink()
+    with pytest.raises(DataError, match=re.escape(str(masks[0])) + r": expected the map masks of map.json "
+                                        r"\(1 of \d+ missing") as info:
+        ex.run_extract(CFG, bad_tree, tmp_path / "out", workers=1, progress=False)
+    assert "\n" not in str(info.value) and not (tmp_path / "out").exists()
+
+
 def test_unknown_version_lists_the_version_folders(raw, tmp_path):
     cfg = NuScenesExtractConfig(version="v1.0-mini")
     with pytest.raises(DataError, match=re.escape(str(raw / "v1.0-mini"))) as info:

@@ -157,7 +157,7 @@ def robotcar_root(tiny_tree, tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def nuscenes_root(tiny_tree, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("fuzz_ns") / "nuscenes"
-    shutil.copytree(tiny_tree / "nuscenes", root, ignore=shutil.ignore_patterns("synthetic_gt", "*.png"))
+    shutil.copytree(tiny_tree / "nuscenes", root, ignore=shutil.ignore_patterns("synthetic_gt"))
     return root
 
 
@@ -176,7 +176,7 @@ def test_robotcar_mutations_are_refused_or_survived_honestly(robotcar_root, tmp_
 
 def test_nuscenes_mutations_are_refused_or_survived_honestly(nuscenes_root, tmp_path):
     cfg = NuScenesExtractConfig()
-    files = sorted(p for p in nuscenes_root.rglob("*") if p.is_file() and p.suffix in (".json", ".jpg", ".bin"))
+    files = sorted(p for p in nuscenes_root.rglob("*") if p.is_file() and p.suffix in (".json", ".jpg", ".bin", ".png"))
 
     def run(out, skip):
         return ns_extract.run_extract(cfg, nuscenes_root, out, workers=1, skip_corrupt=skip, progress=False)

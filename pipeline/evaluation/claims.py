@@ -12,8 +12,9 @@ read from the interval of its difference in the primary metric:
 
 Images of one drive are correlated (neighbouring frames of a stretch of street, the keyframes of one
 scene), so an image-level bootstrap is optimistic. Given ``clusters`` (frame id -> a stretch or scene
-label) the deciding interval is a cluster bootstrap's (whole clusters resampled), and the image-level
-interval is reported beside it.
+label) a cluster bootstrap (whole clusters resampled) is run as well, and a comparison is decided only
+when both intervals, the cluster one and the image-level one, exclude 0 on the same side: with few
+clusters (four scenes) the cluster interval can itself come out narrower than the image-level one.
 
 A claim of several comparisons (``Full is best at night``: better than every other row) holds when every
 comparison holds, does not hold when any does not, and cannot be decided otherwise. The secondary metric's
@@ -105,6 +106,10 @@ def directional_verdict(difference: PairedDifference, claimed_sign: int) -> str:
     return UNDECIDED
 
 
+def _agree(a: str, b: str) -> str:
+    return a if a == b else UNDECIDED
+
+
 def combine(verdicts: Sequence[str]) -> str:
     """All comparisons hold -> holds; any does not -> does not hold; else undecided (module docstring)."""
     if not verdicts:
@@ -167,6 +172,8 @@ def compare_one(
     # unpaired: claimed "x worse at condition" -> the opposite sign
     claimed = ORIENTATION[metric] * (1 if comparison.paired else -1)
     verdict = directional_verdict(diffs[metric], claimed)
+    if image_level is not None:  # few clusters make a cluster interval unreliable too: both must agree
+        verdict = _agree(verdict, directional_verdict(image_level, claimed))
     return ComparisonResult(comparison, metric, diffs[metric], verdict, {m: diffs[m] for m in secondary},
                             image_level)
 

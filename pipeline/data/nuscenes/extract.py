@@ -508,6 +508,7 @@ def load_nuscenes(root: Path, version: str):
         raise DataError(
             f"{table_root}: expected a nuScenes version folder (version folders under {root}: {listing}), got none"
         )
+    check_map_masks(root, table_root)
     try:
         return NuScenes(version=version, dataroot=str(root), verbose=False)
     except FileNotFoundError as e:
@@ -518,6 +519,24 @@ def load_nuscenes(root: Path, version: str):
         # the devkit indexes the tables on load: a record without a field it needs, or of the wrong type
         raise DataError(f"{table_root}: expected the nuScenes tables of formats.md B2, got a record the devkit "
                         f"cannot index ({type(e).__name__}: {e})") from None
+
+
+def check_map_masks(root: Path, table_root: Path) -> None:
+    """The devkit opens every ``map.json`` mask PNG on load and asserts it exists (a traceback); say which are
+    missing instead (they come with the metadata archive: formats.md B1)."""
+    path = table_root / "map.json"
+    if not path.is_file():
+        return
+    try:
+        records = json.loads(path.read_text())
+        names = [r["filename"] for r in records]
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as e:
+        raise DataError(f"{path}: expected the map table (records with a filename), got {type(e).__name__}: "
+                        f"{e}") from None
+    missing = [n for n in names if not (root / n).is_file()]
+    if missing:
+        raise DataError(f"{root / missing[0]}: expected the map masks of {path.name} ({len(missing)} of "
+                        f"{len(names)} missing; they ship with the metadata archive), got no file")
 
 
 def _first_invalid_table(table_root: Path) -> str:
