@@ -92,8 +92,9 @@ def _is_float(text: str) -> bool:
 
 
 def _damaged_image(path: Path, kind: str) -> bool:
-    """Damage no reader may let through: a truncated or empty image, or a PNG with flipped bits (CRC)."""
-    if path.suffix not in (".png", ".jpg"):
+    """Damage no reader may let through: a truncated or empty camera image, or one of its PNGs with flipped
+    bits (CRC). (nuScenes map masks are not read by extraction: the devkit only checks they exist.)"""
+    if path.suffix not in (".png", ".jpg") or "maps" in path.parts:
         return False
     return kind in ("truncate", "zero") or (kind == "flip" and path.suffix == ".png")
 
