@@ -468,7 +468,7 @@ def test_gt_from_visual_odometry_matches_the_synthetic_depth(tiny_tree, tmp_path
         assert r["median_rel"] < 0.02 and r["coverage"] > 0.01, report
 
 
-def _warp_mae(root: Path, out: Path, df, crop, cond: str) -> float:
+def _warp_mae(root: Path, out: Path, df, crop, cond: str, use_pose: str = "true") -> float:
     ids = df.set_index("frame_id")
     errs = []
     for _, r in df[(df.split == "train") & (df.role == "target") & (df.condition == cond)].iterrows():
@@ -480,6 +480,10 @@ def _warp_mae(root: Path, out: Path, df, crop, cond: str) -> float:
             d = depth_png.decode_depth_png(root / r.sequence / "synthetic_gt" / "depth" / f"{r.frame_id}.png")
             d = _processed_depth(d, crop, (int(r.width), int(r.height)))
             t_st = se3_inverse(manifest.pose_matrix(n.T_world_cam)) @ manifest.pose_matrix(r.T_world_cam)
+            if use_pose == "identity":
+                t_st = np.eye(4)
+            elif use_pose == "reversed":  # the bug of a relative pose taken the wrong way round
+                t_st = se3_inverse(t_st)
             warped, valid = inverse_warp(src, d, k, k, t_st)
             errs.append(np.abs(warped - tgt)[valid].mean())
     return float(np.mean(errs))
@@ -490,8 +494,14 @@ def test_warping_consistency_on_processed_images(extracted):
     df, meta = manifest.read_frames(out / ex.FRAMES_FILE)
     crop = meta["setting"]["crop"]
     day, night = _warp_mae(root, out, df, crop, "day-clear"), _warp_mae(root, out, df, crop, "night")
-    print(f"warp MAE on processed images: day {day:.4f} night {night:.4f}")
+    still = {c: _warp_mae(root, out, df, crop, c, use_pose="identity") for c in ("day-clear", "night")}
+    wrong = {c: _warp_mae(root, out, df, crop, c, use_pose="reversed") for c in ("day-clear", "night")}
+    print(f"warp MAE on processed images: day {day:.4f} night {night:.4f}; identity {still}; reversed {wrong}")
     assert day < 0.03
+    # the poses explain the motion: clearly better than the identity and than the reversed relative pose
+    # (the tiny world's steps are 0.3-0.9 m and its night images dark, so night gains less than day)
+    for cond, mae in (("day-clear", day), ("night", night)):
+        assert mae < 0.85 * still[cond] and mae < 0.85 * wrong[cond], (cond, mae, still, wrong)
 
 
 def test_rerun_is_byte_identical_and_independent_of_workers(extracted, tiny_tree, tmp_path):

@@ -3,6 +3,7 @@ determinism, exact resume after SIGKILL and a 2-process torchrun (gloo) run."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -298,10 +299,13 @@ def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(runner, tiny_ro
         time.sleep(0.05)
     proc.wait(30)
     assert killed_at is not None, "the run ended before it could be killed"
+    total = 6  # TINY_TRAIN: 2 epochs of 3 steps
+    assert killed_at < total, f"killed at step {killed_at}: too late for the resume to have work to do"
     assert not (tmp_path / "out" / "model.pt").exists()
     done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "resuming from" in done.stdout + done.stderr
+    assert f"at step {killed_at}/{total}" in done.stdout + done.stderr
+    assert json.loads((tmp_path / "out" / "train.json").read_text())["resumed_from"] == killed_at
     resumed, reference = _state(tmp_path / "out" / "model.pt"), _state(reference_out / "model.pt")
     assert _same_weights(resumed["depth"], reference["depth"])
 
