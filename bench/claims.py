@@ -363,7 +363,8 @@ def cost_claim(sections: dict, cfg) -> list[str]:
                 rb = rows[b]["train_seconds"] / rows[b]["steps"]
                 ratios.append(f"{ds} {a}/{b} {ra / rb:.2f}x ({ra:.2f} vs {rb:.2f} s/step)")
     if ratios:
-        lines.append("- GCPA costs little time: training seconds per step, one run per row on this idle machine: "
+        lines.append("- GCPA costs little time: training seconds per step, one run per row, timed as the queue "
+                     "ran (not isolated: whatever else ran on the machine is in them): "
                      + "; ".join(ratios) + ". A single timing per row carries no interval: `bench/train_step_time.py` "
                      "is the repeated measurement (issue 5 goal: <= 1.10x).")
     return lines
