@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.config import PairsDatasetConfig
+from pipeline.config import ConfigError, PairsDatasetConfig
 from pipeline.data.manifest import FRAME_COLUMNS, pose_column, read_frames, write_frames
 from pipeline.data.pairs import PAIR_COLUMNS, PairsError, balanced_views, build_pairs, read_pairs, write_pairs
 from pipeline.data.samples import frames_to_translate, sample_rows
@@ -182,8 +182,8 @@ def test_bad_ids_intrinsics_and_views_are_refused(nuscenes):
     bad_k.loc[bad_k["frame_id"] == target, "fx"] = 0.0
     with pytest.raises(PairsError, match=f"non-positive or missing intrinsics for targets \\['{target}'\\]"):
         build_pairs(bad_k, frames, translated, UNIFORM3, "nuscenes", 0)
-    with pytest.raises(PairsError, match="unknown views \\['snow'\\]"):
-        build_pairs(df, frames, translated, PairsDatasetConfig({"identity": 1.0, "snow": 1.0}), "nuscenes", 0)
+    with pytest.raises(ConfigError, match="unknown view\\(s\\) \\['snow'\\]"):  # refused when params are read
+        PairsDatasetConfig({"identity": 1.0, "snow": 1.0})
     with pytest.raises(PairsError, match="no samples"):
         build_pairs(df[df["condition"] != "day-clear"], frames, translated, UNIFORM3, "nuscenes", 0)
 
@@ -199,7 +199,7 @@ def test_pairs_cli_errors_are_one_line(runner, nuscenes, tmp_path):
     result = runner.invoke(app, ["pairs", "--dataset", "nuscenes", "--frames", str(frames), "--translated",
                                  str(translated), "--out", str(tmp_path / "p.parquet"), "--params", str(PARAMS),
                                  "--set", "pairs.nuscenes.hard_views={identity: -1}"])
-    assert result.exit_code == 2 and "weights must be >= 0" in result.output
+    assert result.exit_code == 2 and "hard_views.identity: -1.0 is out of range; allowed: >= 0" in result.output
 
 
 def test_pairs_on_the_robotcar_extractor_output(runner, tiny_tree, tmp_path):

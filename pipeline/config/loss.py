@@ -29,8 +29,6 @@ class LossConfig:
     sd_teacher_decay: Annotated[float, Range(0, 1, high_open=True)] = 0.99
 
     def __post_init__(self) -> None:
-        if self.photometric_weight == 0:
-            raise ConfigError("loss.photometric_weight: 0 leaves nothing to learn depth from; give a weight > 0")
         for name in ("photometric_weight", "sd_weight", "smoothness_weight", "velocity_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"loss.{name} must be >= 0, got {getattr(self, name)}")

@@ -474,10 +474,13 @@ def _sha256(path: Path) -> str:
 
 def plan_run(run: RunInputs, cfg: RobotCarExtractConfig, excluded: frozenset[int] = frozenset()) -> RunPlan:
     """Train and test rows of one run; ``excluded`` line indices (skipped corrupt PNGs) are left out."""
+    # chunks are numbered 1..N per traversal and stereo.timestamps lists every frame of every chunk
+    # (downloaded or not): a configured chunk beyond the last is a typo that would leave a split empty
     present = {int(c) for c in np.unique(run.chunks)}
     wanted = set(cfg.train_chunks) | (set(cfg.test_chunks) if run.name not in cfg.test_list else set())
-    if wanted - present:
-        raise DataError(f"{run.folder / STEREO_TIMESTAMPS}: expected chunks {sorted(wanted - present)} "
+    beyond = sorted(c for c in wanted if c > max(present, default=0))
+    if beyond:
+        raise DataError(f"{run.folder / STEREO_TIMESTAMPS}: expected chunks {beyond} "
                         f"(extract.robotcar.train_chunks / test_chunks), got only chunks {sorted(present)}; "
                         "fix the chunk lists")
     test, external = _test_frames(run, cfg)
