@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/claims.py                       # the b-* experiments (reports/bench_claims.md)
     .venv/bin/python bench/claims.py --role full=my-full --role baseline=my-base --out /tmp/claims.md
+    .venv/bin/python bench/claims.py --role nuscenes:full=ns-full-rerun      # one dataset's row only
 
 Reads committed DVC experiments (their ``refs/exps`` commits, with git): each role of
 :data:`pipeline.evaluation.claims.ROLES` names one experiment (``--role ROLE=EXPERIMENT``; defaults: the
@@ -401,8 +402,9 @@ def header(rows: dict[str, dict]) -> list[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--role", action="append", default=[], metavar="ROLE=EXPERIMENT",
-                    help=f"experiment of a role ({', '.join(ROLES)}); defaults: {DEFAULT_ROLES}")
+    ap.add_argument("--role", action="append", default=[], metavar="[DATASET:]ROLE=EXPERIMENT",
+                    help=f"experiment of a role ({', '.join(ROLES)}), for both datasets or one "
+                         f"(nuscenes:full=EXP); defaults: {DEFAULT_ROLES}")
     ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_claims.md")
     ap.add_argument("--notes", type=Path, default=ROOT / "reports" / "bench_claims_notes.md",
@@ -414,12 +416,15 @@ def main() -> None:
                     help="stage targets a row was queued with (shown in its command line), e.g. "
                          "'md2_day=train@robotcar evaluate@robotcar'")
     args = ap.parse_args()
-    roles = dict(DEFAULT_ROLES)
+    roles = {ds: dict(DEFAULT_ROLES) for ds in DATASETS}  # dataset -> role -> experiment
     for item in args.role:
-        role, _, name = item.partition("=")
-        if role not in ROLES or not name:
-            ap.error(f"--role {item!r}: expected ROLE=EXPERIMENT with ROLE one of {ROLES}")
-        roles[role] = name
+        spec, _, name = item.partition("=")
+        dataset, _, role = spec.rpartition(":")
+        if role not in ROLES or not name or (dataset and dataset not in DATASETS):
+            ap.error(f"--role {item!r}: expected [DATASET:]ROLE=EXPERIMENT with ROLE one of {ROLES} and DATASET "
+                     f"one of {tuple(DATASETS)}")
+        for ds in ([dataset] if dataset else DATASETS):
+            roles[ds][role] = name
     targets = {"md2_day": "train@robotcar evaluate@robotcar"}
     for item in args.targets:
         role, _, t = item.partition("=")
@@ -427,12 +432,13 @@ def main() -> None:
     cfg = load_params(args.params)
     base_params = yaml.safe_load(args.params.read_text())
     refs = experiment_refs()
-    rows = {role: experiment_row(name, refs[name]) for role, name in roles.items() if name in refs}
-    missing = sorted(set(roles) - set(rows))
+    loaded = {name: experiment_row(name, refs[name]) for ds in roles.values() for name in ds.values() if name in refs}
+    rows = {ds: {role: loaded[name] for role, name in r.items() if name in loaded} for ds, r in roles.items()}
+    missing = sorted({f"{role}={name}" for r in roles.values() for role, name in r.items() if name not in loaded})
     confidence, resamples, seed = cfg.eval.confidence, cfg.eval.bootstrap_resamples, cfg.eval.bootstrap_seed
-    lines, sections = header(rows), {}
+    lines, sections = header({n: row for n, row in loaded.items()}), {}
     for dataset in DATASETS:
-        part, data = dataset_section(dataset, rows, base_params, cfg, targets, confidence, resamples, seed,
+        part, data = dataset_section(dataset, rows[dataset], base_params, cfg, targets, confidence, resamples, seed,
                                      args.stretch_frames)
         lines += part
         sections[dataset] = data
@@ -448,7 +454,7 @@ def main() -> None:
                 lines.append(r["command"])
     lines += ["```", ""]
     if missing:
-        lines += [f"Experiments not found: {', '.join(f'{r}={roles[r]}' for r in missing)}.", ""]
+        lines += [f"Experiments not found: {', '.join(missing)}.", ""]
     if args.notes.is_file():
         lines += [args.notes.read_text().rstrip(), ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
