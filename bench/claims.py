@@ -49,7 +49,7 @@ from pipeline.models.summary import parameter_summary  # noqa: E402
 
 DEFAULT_ROLES = {"md2_day": "b-t1-md2-day", "baseline": "b-t3-baseline", "with_sd": "b-t3-with-sd",
                  "with_gcpa": "b-t3-with-gcpa", "full": "b-t3-full"}
-LABELS = {"md2_day": "Monodepth2, day only (Table 1)", "baseline": "Baseline = Monodepth2 + CycleGAN (Tables 1, 3)",
+LABELS = {"md2_day": "Monodepth2, day only (Table 1)", "baseline": "Baseline: day + translated images (Table 3)",
           "with_sd": "w/ L_sd (Table 3)", "with_gcpa": "w/ GCPA (Table 3)", "full": "Full (Tables 1, 3)"}
 DATASETS = {"robotcar": {"day": "day", "cap": 60}, "nuscenes": {"day": "day-clear", "cap": 80}}
 
@@ -395,6 +395,10 @@ def header(rows: dict[str, dict]) -> list[str]:
                 ". Labelled as such: the learned regime learns day depth on RobotCar but its night depth is worse than "
                 "with dataset poses (reports/bench_selfsup.md), which would confound every night claim."
                 if poses == ["gt"] else "."),
+            "- Not run: Table 1's \"Monodepth2 + CycleGAN\" row (a day-trained model scoring night images "
+            "translated to day at test time, paper §4.3): test-time translation is not implemented. Table 1 here "
+            "is Monodepth2 on day images and the Full model; the translation claim is read from Table 3's baseline "
+            "(trained on day + translated images).",
             f"- Scoring: {', '.join(values('eval.scaling'))} scaling; intervals: percentile bootstrap over test images "
             "(consecutive frames are correlated, so they are optimistic; paired differences cancel what two rows "
             "share).", ""]

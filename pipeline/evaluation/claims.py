@@ -36,7 +36,8 @@ HOLDS = "holds"
 DOES_NOT_HOLD = "does not hold"
 UNDECIDED = "cannot be decided at this size"
 #: the rows of the benchmark: Monodepth2 on day images (Table 1), the siamese scheme on day + translated images
-#: without L_sd and GCPA (= Monodepth2 + CycleGAN translations, Table 3's Baseline), w/ L_sd, w/ GCPA, Full
+#: without L_sd and GCPA (Table 3's Baseline; not Table 1's "Monodepth2 + CycleGAN", which translates the night
+#: test images to day at test time), w/ L_sd, w/ GCPA, Full
 ROLES = ("md2_day", "baseline", "with_sd", "with_gcpa", "full")
 #: +1: higher is better; -1: lower is better
 ORIENTATION = {"abs_rel": -1, "sq_rel": -1, "rmse": -1, "rmse_log": -1, "a1": +1, "a2": +1, "a3": +1}
