@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from pipeline.config.loader import load_params  # noqa: E402
 from pipeline.evaluation.claims import ROLES, ClaimResult, evaluate_claims, paper_claims  # noqa: E402
-from pipeline.evaluation.experiments import per_image_table  # noqa: E402
+from pipeline.evaluation.experiments import dotted_get, per_image_table  # noqa: E402
 from pipeline.models.summary import parameter_summary  # noqa: E402
 
 DEFAULT_ROLES = {"md2_day": "b-t1-md2-day", "baseline": "b-t3-baseline", "with_sd": "b-t3-with-sd",
@@ -52,14 +52,6 @@ DEFAULT_ROLES = {"md2_day": "b-t1-md2-day", "baseline": "b-t3-baseline", "with_s
 LABELS = {"md2_day": "Monodepth2, day only (Table 1)", "baseline": "Baseline: day + translated images (Table 3)",
           "with_sd": "w/ L_sd (Table 3)", "with_gcpa": "w/ GCPA (Table 3)", "full": "Full (Tables 1, 3)"}
 DATASETS = {"robotcar": {"day": "day", "cap": 60}, "nuscenes": {"day": "day-clear", "cap": 80}}
-
-
-def _get(tree: Any, dotted: str) -> Any:
-    for part in dotted.split("."):
-        if not isinstance(tree, dict) or part not in tree:
-            return None
-        tree = tree[part]
-    return tree
 
 
 def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
@@ -93,16 +85,16 @@ def scored_by(row: dict, dataset: str) -> bool:
     model = metrics.get("model") or {}
     params = row["params"]
     train = row["metrics"].get(f"metrics/train/{dataset}.json") or {}
-    return bool(model) and model.get("profile") == _get(params, "train.profile") and \
-        model.get("train_data") == _get(params, "train.data") and \
-        train.get("profile") == _get(params, "train.profile") and \
+    return bool(model) and model.get("profile") == dotted_get(params, "train.profile") and \
+        model.get("train_data") == dotted_get(params, "train.data") and \
+        train.get("profile") == dotted_get(params, "train.profile") and \
         (model.get("prompt_module") or "none") == _prompt_module(params)
 
 
 def _prompt_module(params: dict) -> str:
-    if not _get(params, "model.gcpa"):
+    if not dotted_get(params, "model.gcpa"):
         return "none"
-    return str(_get(params, "model.prompt"))
+    return str(dotted_get(params, "model.prompt"))
 
 
 def experiment_refs() -> dict[str, str]:
@@ -192,10 +184,10 @@ def test_set(frames: pd.DataFrame | None) -> dict:
 
 
 def _ci(metrics: dict, cond: str, cap: str, metric: str) -> str:
-    value = _get(metrics, f"{cond}.{cap}.{metric}")
+    value = dotted_get(metrics, f"{cond}.{cap}.{metric}")
     if value is None:
         return ""
-    ci = _get(metrics, f"{cond}.ci.{cap}.{metric}")
+    ci = dotted_get(metrics, f"{cond}.ci.{cap}.{metric}")
     return f"{value:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{value:.3f}"
 
 
@@ -205,20 +197,21 @@ def _fmt_diff(d) -> str:
 
 def shared_cost(row: dict, dataset: str) -> dict[str, float]:
     m = row["metrics"]
-    cost = {"synth (both datasets)": _get(m.get("metrics/synth_timing.json") or {}, "stage_seconds"),
-            f"extract {dataset}": _get(m.get(f"metrics/extract/{dataset}.json") or {}, "stage_seconds")}
+    cost = {"synth (both datasets)": dotted_get(m.get("metrics/synth_timing.json") or {}, "stage_seconds"),
+            f"extract {dataset}": dotted_get(m.get(f"metrics/extract/{dataset}.json") or {}, "stage_seconds")}
     for path, tree in sorted(m.items()):
         for kind in ("gan", "translate"):
             if path.startswith(f"metrics/{kind}/{dataset}-"):
                 cost[f"{kind} {path.split('/')[-1][:-5]}"] = (tree or {}).get("stage_seconds")
-    cost[f"pairs {dataset}"] = _get(m.get(f"metrics/pairs/{dataset}.json") or {}, "stage_seconds")
+    cost[f"pairs {dataset}"] = dotted_get(m.get(f"metrics/pairs/{dataset}.json") or {}, "stage_seconds")
     return {k: float(v) for k, v in cost.items() if v is not None}
 
 
 def parameters(params: dict, base_cfg) -> int:
-    model = dataclasses.replace(base_cfg.model, gcpa=bool(_get(params, "model.gcpa")),
-                                prompt=str(_get(params, "model.prompt")), cgpb=bool(_get(params, "model.cgpb")),
-                                encoder_layers=int(_get(params, "model.encoder_layers")))
+    model = dataclasses.replace(base_cfg.model, gcpa=bool(dotted_get(params, "model.gcpa")),
+                                prompt=str(dotted_get(params, "model.prompt")),
+                                cgpb=bool(dotted_get(params, "model.cgpb")),
+                                encoder_layers=int(dotted_get(params, "model.encoder_layers")))
     return int(parameter_summary(model, base_cfg.pose)["depth_net"])
 
 
@@ -280,17 +273,17 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
             "experiment": row["name"], "rev": row["rev"], "parameters": n_params, "train_seconds": secs,
             "train_stage_seconds": train.get("stage_seconds"), "steps": steps,
             "evaluate_stage_seconds": m.get("stage_seconds"),
-            "metrics": {c: {k: _get(m, f"{c}.{cap}.{k}") for k in ("abs_rel", "a1")} for c in conditions},
-            "intervals": {c: {k: _get(m, f"{c}.ci.{cap}.{k}") for k in ("abs_rel", "a1")} for c in conditions},
+            "metrics": {c: {k: dotted_get(m, f"{c}.{cap}.{k}") for k in ("abs_rel", "a1")} for c in conditions},
+            "intervals": {c: {k: dotted_get(m, f"{c}.ci.{cap}.{k}") for k in ("abs_rel", "a1")} for c in conditions},
             "command": command_line(row["name"], row["params"], base_params, targets.get(role, "")),
         }
     for base in ("flat", "mean_depth"):
-        b = _get(metrics0, f"baselines.{base}")
+        b = dotted_get(metrics0, f"baselines.{base}")
         if b:
             label = {"flat": "trivial: flat map", "mean_depth": "trivial: leave-one-out mean GT depth"}[base]
             lines.append("| " + " | ".join([label, "", *(_ci(b, c, cap, k) for c in conditions
                                                          for k in ("abs_rel", "a1")), "", "", ""]) + " |")
-            out.setdefault("baselines", {})[base] = {c: {k: _get(b, f"{c}.{cap}.{k}") for k in ("abs_rel", "a1")}
+            out.setdefault("baselines", {})[base] = {c: {k: dotted_get(b, f"{c}.{cap}.{k}") for k in ("abs_rel", "a1")}
                                                      for c in conditions}
     if skipped:
         lines += ["", f"Not scored on {dataset} (run with the other dataset's targets only): "
@@ -374,12 +367,12 @@ def cost_claim(sections: dict, cfg) -> list[str]:
 def header(rows: dict[str, dict]) -> list[str]:
     """What the rows share: world, training budget, pose regime, scaling (read from their params)."""
     def values(key):
-        return sorted({str(_get(r["params"], key)) for r in rows.values()})
+        return sorted({str(dotted_get(r["params"], key)) for r in rows.values()})
 
     profile = values("train.profile")
-    steps = sorted({(_get(r["params"], f"train.profiles.{p}.epochs") or 0) *
-                    (_get(r["params"], f"train.profiles.{p}.steps_per_epoch") or 0)
-                    for r in rows.values() for p in [_get(r["params"], "train.profile")]})
+    steps = sorted({(dotted_get(r["params"], f"train.profiles.{p}.epochs") or 0) *
+                    (dotted_get(r["params"], f"train.profiles.{p}.steps_per_epoch") or 0)
+                    for r in rows.values() for p in [dotted_get(r["params"], "train.profile")]})
     poses = values("pose.source")
     pose_text = {"gt": "the dataset's poses (`pose.source=gt`: RobotCar VO as extracted, nuScenes ego poses), "
                        "not the learned pose net", "learned": "the learned pose net (`pose.source=learned`)"}

@@ -108,10 +108,8 @@ def _hint_of(path: str) -> Any:
 def _bad_values(tp) -> list[tuple[str, str]]:
     """(YAML text of a bad value, why) for one hint."""
     base, meta = _unwrap(tp)
-    optional = False
     if typing.get_origin(base) in (typing.Union, types.UnionType):
         inner = [a for a in typing.get_args(base) if a is not type(None)]
-        optional = len(inner) < len(typing.get_args(base))
         base, more = _unwrap(inner[0])
         meta += more
     origin = typing.get_origin(base)
@@ -159,7 +157,6 @@ def _bad_values(tp) -> list[tuple[str, str]]:
         out.append(("[a, b]", "a list for a string"))
     elif dataclasses.is_dataclass(base):
         out += [("5", "a number for a section"), ("{not_a_field: 1}", "an unknown field")]
-    del optional
     return [(v, why) for v, why in out if v is not None]
 
 

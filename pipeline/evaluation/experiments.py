@@ -43,7 +43,8 @@ def per_image_table(rev: str, path: str):
     return pd.read_csv(io.StringIO(out.stdout))
 
 
-def _get(tree: dict, dotted: str) -> Any:
+def dotted_get(tree: dict, dotted: str) -> Any:
+    """``tree['a']['b']`` for ``'a.b'``; None when a part is missing."""
     node: Any = tree
     for part in dotted.split("."):
         if not isinstance(node, dict) or part not in node:
@@ -107,14 +108,14 @@ def comparison_markdown(rows: list[dict]) -> str:
     head = ["experiment", *SWITCHES, *(f"{p.split('/')[-1][:-5]} {c} {cap} {m}" for p, c, cap, m in cols)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
-        vals = [row["name"], *(_fmt(_get(row["params"], s)) for s in SWITCHES)]
-        vals += [_fmt(_get(row["metrics"].get(p, {}), f"{c}.{cap}.{m}")) for p, c, cap, m in cols]
+        vals = [row["name"], *(_fmt(dotted_get(row["params"], s)) for s in SWITCHES)]
+        vals += [_fmt(dotted_get(row["metrics"].get(p, {}), f"{c}.{cap}.{m}")) for p, c, cap, m in cols]
         lines.append("| " + " | ".join(vals) + " |")
     workspace = next((r for r in rows if r["rev"] == "workspace"), rows[0] if rows else None)
     if workspace is not None:
         for base in ("flat", "mean_depth"):
             vals = [f"baseline: {base} (median-scaled)", *([""] * len(SWITCHES))]
-            vals += [_fmt(_get(workspace["metrics"].get(p, {}), f"baselines.{base}.{c}.{cap}.{m}")) for p, c, cap, m
-                     in cols]
+            vals += [_fmt(dotted_get(workspace["metrics"].get(p, {}), f"baselines.{base}.{c}.{cap}.{m}"))
+                     for p, c, cap, m in cols]
             lines.append("| " + " | ".join(vals) + " |")
     return "\n".join(lines) + "\n"
