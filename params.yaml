@@ -63,7 +63,8 @@ synth:
         lidar_margin_s: 4.5
         stop_s: 0.8
       nuscenes:
-        scenes_per_condition: {train: 8, val: 4}   # 4 test scenes (40 keyframes) per condition
+        scenes_per_condition: {train: 24, val: 4}  # 4 test scenes (40 keyframes) per condition; 24 train
+                                                   # scenes: 216 md4all (day-clear) training samples
         keyframes_per_scene: 10
         lidar_azimuth_steps: 1084
 
