@@ -194,6 +194,39 @@ stages:
         - metrics/translate/${key}.json:
             cache: false
 
+  gan_translate_test:
+    # The challenging TEST targets translated back to day with G_B, for Table 1's "Monodepth2 + CycleGAN"
+    # (evaluate reads them only with eval.test_time_translation=true). Seconds: a test split's worth of images.
+    foreach: ${translation.targets}
+    do:
+      desc: Translate ${item.dataset} ${item.target} test images back to day with G_B (Table 1, test-time translation).
+      cmd: python -m stages gan translate-test --dataset ${item.dataset} --target ${item.target} --checkpoint models/cyclegan/${key}/latest_net_G_B.pth --frames data/interim/${item.dataset} --out data/translated/test-time/${item.dataset}/${item.target} --metrics metrics/translate_test/${key}.json
+      deps:
+        - models/cyclegan/${key}
+        - data/interim/${item.dataset}/frames.parquet
+        - data/interim/${item.dataset}/images
+        - pipeline/models/cyclegan.py
+        - pipeline/models/checkpoint.py
+        - pipeline/translation/translate.py
+        - pipeline/translation/domains.py
+        - pipeline/translation/images.py
+        - pipeline/data/images.py
+        - pipeline/data/manifest.py
+        - pipeline/data/errors.py
+        - pipeline/utils/atomic.py
+        - pipeline/config/schema.py
+        - pipeline/config/loader.py
+        - pipeline/config/translation.py
+        - stages/gan_translate_test.py
+      params:
+        - translation.source
+        - translation.translate_batch_size
+      outs:
+        - data/translated/test-time/${item.dataset}/${item.target}
+      metrics:
+        - metrics/translate_test/${key}.json:
+            cache: false
+
   pairs:
     foreach: [robotcar, nuscenes]
     do:
@@ -281,12 +314,13 @@ stages:
     foreach: [robotcar, nuscenes]
     do:
       desc: Depth metrics of the trained ${item} model on the test frames (paper Tables 1-2) + flat / mean-depth baselines.
-      cmd: python -m stages evaluate --dataset ${item} --frames data/interim/${item} --model models/promptmono/${item}/model.pt --metrics metrics/${item}.json --report reports/${item}.md --qualitative reports/${item}_qualitative.png --bins-csv reports/${item}_abs_rel_by_distance.csv --per-image reports/${item}_per_image.csv
+      cmd: python -m stages evaluate --dataset ${item} --frames data/interim/${item} --model models/promptmono/${item}/model.pt --test-time-translations data/translated/test-time/${item} --metrics metrics/${item}.json --report reports/${item}.md --qualitative reports/${item}_qualitative.png --bins-csv reports/${item}_abs_rel_by_distance.csv --per-image reports/${item}_per_image.csv
       deps:
         - models/promptmono/${item}/model.pt
         - data/interim/${item}/frames.parquet
         - data/interim/${item}/images
         - data/interim/${item}/gt
+        - data/translated/test-time/${item}
         - pipeline/evaluation/__init__.py
         - pipeline/evaluation/bootstrap.py
         - pipeline/evaluation/evaluate.py
@@ -297,6 +331,7 @@ stages:
         - pipeline/evaluation/protocols.py
         - pipeline/evaluation/report.py
         - pipeline/evaluation/testset.py
+        - pipeline/evaluation/test_time.py
         - pipeline/models/resnet.py
         - pipeline/models/encoder.py
         - pipeline/models/depth_decoder.py
@@ -331,6 +366,7 @@ stages:
         - eval.confidence
         - eval.bootstrap_resamples
         - eval.bootstrap_seed
+        - eval.test_time_translation
       outs:
         - reports/${item}.md:
             cache: false

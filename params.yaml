@@ -281,3 +281,5 @@ eval:
   confidence: 0.95                    # percentile-bootstrap interval of every mean metric (metrics: <cond>.ci.<cap>)
   bootstrap_resamples: 2000           # resamples of the test images per condition and cap
   bootstrap_seed: 0                   # with the condition and cap: reruns give the same intervals
+  test_time_translation: false        # true: night / rain test images translated back to day first (stage
+                                      # gan_translate_test, G_B): Table 1's Monodepth2 + CycleGAN with train.data=day

@@ -47,10 +47,23 @@ from pipeline.evaluation.claims import ROLES, ClaimResult, evaluate_claims, pape
 from pipeline.evaluation.experiments import dotted_get, per_image_table  # noqa: E402
 from pipeline.models.summary import parameter_summary  # noqa: E402
 
-DEFAULT_ROLES = {"md2_day": "b-t1-md2-day", "baseline": "b-t3-baseline", "with_sd": "b-t3-with-sd",
-                 "with_gcpa": "b-t3-with-gcpa", "full": "b-t3-full"}
-LABELS = {"md2_day": "Monodepth2, day only (Table 1)", "baseline": "Baseline: day + translated images (Table 3)",
+#: dataset -> role -> experiment: RobotCar the b-t* runs, nuScenes the b-ns-* reruns on the bench world with
+#: 24 training scenes per condition (experiments/bench_claims.sh)
+DEFAULT_ROLES = {
+    "robotcar": {"md2_day": "b-t1-md2-day", "md2_cyclegan": "b-t1-md2-cyclegan", "baseline": "b-t3-baseline",
+                 "with_sd": "b-t3-with-sd", "with_gcpa": "b-t3-with-gcpa", "full": "b-t3-full"},
+    "nuscenes": {"baseline": "b-ns-baseline", "with_sd": "b-ns-with-sd", "with_gcpa": "b-ns-with-gcpa",
+                 "full": "b-ns-full"},
+}
+LABELS = {"md2_day": "Monodepth2, day only (Table 1)",
+          "md2_cyclegan": "Monodepth2 + CycleGAN: the day model on night images translated to day (Table 1)",
+          "baseline": "Baseline: day + translated images (Table 3)",
           "with_sd": "w/ L_sd (Table 3)", "with_gcpa": "w/ GCPA (Table 3)", "full": "Full (Tables 1, 3)"}
+#: stage targets of the rows queued for one dataset only (shown in their command lines)
+DEFAULT_TARGETS = {
+    "robotcar": {"md2_day": "train@robotcar evaluate@robotcar", "md2_cyclegan": "train@robotcar evaluate@robotcar"},
+    "nuscenes": {r: "train@nuscenes evaluate@nuscenes" for r in ("baseline", "with_sd", "with_gcpa", "full")},
+}
 DATASETS = {"robotcar": {"day": "day", "cap": 60}, "nuscenes": {"day": "day-clear", "cap": 80}}
 
 
@@ -409,11 +422,11 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=ROOT / "reports" / "bench_claims.json")
     ap.add_argument("--stretch-frames", type=int, default=10,
                     help="RobotCar: consecutive test frames per bootstrap cluster (10 at test_stride 10: ~60 m)")
-    ap.add_argument("--targets", action="append", default=[], metavar="ROLE=TARGETS",
+    ap.add_argument("--targets", action="append", default=[], metavar="[DATASET:]ROLE=TARGETS",
                     help="stage targets a row was queued with (shown in its command line), e.g. "
-                         "'md2_day=train@robotcar evaluate@robotcar'")
+                         f"'robotcar:md2_day=train@robotcar evaluate@robotcar'; defaults: {DEFAULT_TARGETS}")
     args = ap.parse_args()
-    roles = {ds: dict(DEFAULT_ROLES) for ds in DATASETS}  # dataset -> role -> experiment
+    roles = {ds: dict(DEFAULT_ROLES[ds]) for ds in DATASETS}  # dataset -> role -> experiment
     for item in args.role:
         spec, _, name = item.partition("=")
         dataset, _, role = spec.rpartition(":")
@@ -422,10 +435,12 @@ def main() -> None:
                      f"one of {tuple(DATASETS)}")
         for ds in ([dataset] if dataset else DATASETS):
             roles[ds][role] = name
-    targets = {"md2_day": "train@robotcar evaluate@robotcar"}
+    targets = {ds: dict(DEFAULT_TARGETS[ds]) for ds in DATASETS}
     for item in args.targets:
-        role, _, t = item.partition("=")
-        targets[role] = t
+        spec, _, t = item.partition("=")
+        dataset, _, role = spec.rpartition(":")
+        for ds in ([dataset] if dataset else DATASETS):
+            targets[ds][role] = t
     cfg = load_params(args.params)
     base_params = yaml.safe_load(args.params.read_text())
     refs = experiment_refs()
@@ -435,8 +450,8 @@ def main() -> None:
     confidence, resamples, seed = cfg.eval.confidence, cfg.eval.bootstrap_resamples, cfg.eval.bootstrap_seed
     lines, sections = header({n: row for n, row in loaded.items()}), {}
     for dataset in DATASETS:
-        part, data = dataset_section(dataset, rows[dataset], base_params, cfg, targets, confidence, resamples, seed,
-                                     args.stretch_frames)
+        part, data = dataset_section(dataset, rows[dataset], base_params, cfg, targets[dataset], confidence,
+                                     resamples, seed, args.stretch_frames)
         lines += part
         sections[dataset] = data
     lines += ["## Cost of GCPA", ""] + cost_claim(sections, cfg) + [""]

@@ -10,6 +10,7 @@ from stages import (
     extract,
     gan_train,
     gan_translate,
+    gan_translate_test,
     pairs,
     predict,
     report,
@@ -33,10 +34,12 @@ app.command("synth-check")(synth.synth_check)
 app.command("show-metrics")(show.show_metrics)
 app.add_typer(extract.app, name="extract")
 gan = typer.Typer(
-    help="CycleGAN translation of day-clear training images into night / rain (paper Eq. 3).", no_args_is_help=True
+    help="CycleGAN translation of day-clear training images into night / rain (paper Eq. 3), and of test images "
+    "back to day (Table 1, Monodepth2 + CycleGAN).", no_args_is_help=True
 )
 gan.command("train")(gan_train.train)
 gan.command("translate")(gan_translate.translate)
+gan.command("translate-test")(gan_translate_test.translate_test)
 app.add_typer(gan, name="gan")
 app.command("pairs")(pairs.pairs)
 app.command("summary")(summary.summary)

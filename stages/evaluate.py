@@ -23,6 +23,7 @@ def metrics_document(result) -> dict:
         "scaling": result.scaling,
         "intervals": result.intervals,
         **({"pose": result.pose} if result.pose else {}),
+        **({"test_time_translation": result.test_time_translation} if result.test_time_translation else {}),
     }
 
 
@@ -43,6 +44,11 @@ def evaluate(
         Path, typer.Option(help="Per-distance abs_rel CSV for a DVC plot (reports/DATASET_abs_rel_by_distance.csv).")
     ],
     per_image: Annotated[Optional[Path], typer.Option(help="Also write per-image metrics here (CSV).")] = None,
+    test_time_translations: Annotated[
+        Optional[Path],
+        typer.Option(help="Day translations of the challenging test images (data/translated/test-time/DATASET, "
+                          "stage gan_translate_test); read only with eval.test_time_translation=true."),
+    ] = None,
     data_label: Annotated[
         Optional[str], typer.Option(help="What the frames are, for the report's 'ours (this run, ...)' rows.")
     ] = None,
@@ -58,7 +64,9 @@ def evaluate(
     ratio. Two baselines are scored alongside: a flat depth map and the leave-one-out mean GT depth.
     Writes the metrics JSON (e.g. `night.60m.abs_rel`, `baselines.flat...`), a markdown report laid out
     like the paper's tables with the published numbers beside ours, a qualitative figure and a
-    per-distance abs_rel CSV."""
+    per-distance abs_rel CSV. With `eval.test_time_translation: true` the night (and rain) test images are
+    replaced by their day translations from --test-time-translations first: paper Table 1's
+    "Monodepth2 + CycleGAN" row when the model was trained on day images only (`train.data: day`)."""
     from pipeline.config import ConfigError
     from pipeline.data.errors import DataError
     from pipeline.data.manifest import ManifestError
@@ -70,7 +78,8 @@ def evaluate(
 
     cfg = load(params, set_).eval
     try:
-        result = run_evaluation(model, frames, dataset, cfg, device=device, progress=True, log=typer.echo)
+        result = run_evaluation(model, frames, dataset, cfg, device=device, progress=True, log=typer.echo,
+                                test_time_dir=test_time_translations)
     except (ConfigError, DataError, ManifestError, ProtocolError, CheckpointError, DeviceError) as e:
         fail(str(e))
     n_frames = sum(result.metrics[c]["counts"]["frames"] for c in result.conditions)

@@ -190,3 +190,16 @@ def test_with_clusters_both_intervals_must_agree():
     one_cluster_per_half = {f"night-{i}": i // 20 for i in range(40)}
     clustered = compare_one(comparison, tables, 60, "abs_rel", (), 0.95, 2000, 0, clusters=one_cluster_per_half)
     assert clustered.verdict == UNDECIDED  # 2 clusters: one with the gain, one without
+
+
+def test_test_time_translation_row_has_its_own_claims_and_stays_out_of_full_best():
+    claims = paper_claims(["night"], "day")
+    full = next(c for c in claims if c.key == "full_best_night")
+    assert "md2_cyclegan" not in [c.y for c in full.comparisons]
+    base = np.linspace(0.2, 0.3, 30)
+    tables = {r: _table({"day": base, "night": base + off}) for r, off in
+              (("md2_day", 0.2), ("md2_cyclegan", 0.1), ("full", 0.15))}
+    results = {r.claim.key: r for r in evaluate_claims(claims, tables, 60, resamples=300)}
+    assert results["test_time_translation_helps_night"].verdict == HOLDS
+    assert results["full_beats_test_time_translation_night"].verdict == DOES_NOT_HOLD  # 0.15 worse than 0.10
+    assert results["sd_helps_night"].verdict == "not run"

@@ -192,3 +192,106 @@ def test_a_model_file_round_trips(model_file):
     assert not net.training
     assert meta["pose_source"] == "gt" and meta["train_data"] == "translated" and meta["profile"] == "tiny"
     assert (meta["min_depth"], meta["max_depth"]) == (0.1, 100.0)
+
+
+# --------------------------------------------------------------------------------------------------
+# Test-time translation (Table 1's Monodepth2 + CycleGAN)
+# --------------------------------------------------------------------------------------------------
+
+
+def _night_targets(frames: Path) -> pd.DataFrame:
+    from pipeline.data.manifest import read_frames
+
+    df, _ = read_frames(frames / "frames.parquet")
+    return df[(df["split"] == "test") & (df["role"] == "target") & (df["condition"] == "night")]
+
+
+def _write_translations(frames: Path, root: Path, image_of) -> None:
+    """``root/night/<image>`` = ``image_of(rel)`` for every night test target, plus a translation record."""
+    import cv2
+
+    night = _night_targets(frames)
+    for rel in night["image"]:
+        (root / "night" / rel).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(root / "night" / rel), cv2.cvtColor(image_of(rel), cv2.COLOR_RGB2BGR))
+    record = {"dataset": "robotcar", "target": "night", "condition": "night", "source": "test",
+              "checkpoint_sha256": "x", "images": len(night), "frame_ids": list(night["frame_id"])}
+    (root / "night" / "translated.json").write_text(json.dumps(record))
+
+
+def test_translate_test_stage_translates_only_the_night_test_targets(runner, frames, tmp_path):
+    from pipeline.data.images import read_rgb
+    from pipeline.models.cyclegan import ResnetGenerator
+    from stages.cli import app
+
+    torch.manual_seed(0)
+    ckpt = tmp_path / "latest_net_G_B.pth"
+    torch.save(ResnetGenerator(8, 2).state_dict(), ckpt)
+    out = tmp_path / "test-time" / "robotcar" / "night"
+    args = ["gan", "translate-test", "--dataset", "robotcar", "--target", "night", "--checkpoint", str(ckpt),
+            "--frames", str(frames), "--out", str(out), "--params", str(PARAMS)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    night = _night_targets(frames)
+    written = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() and p.suffix != ".json")
+    assert written == sorted(night["image"]) and len(written) > 0
+    record = json.loads((out / "translated.json").read_text())
+    assert record["images"] == len(night) and record["frame_ids"] == list(night.sort_values("image")["frame_id"])
+    for rel in night["image"]:
+        original, translated = read_rgb(frames / rel), read_rgb(out / rel)
+        assert translated.shape == original.shape and not np.array_equal(translated, original)
+
+    pre = runner.invoke(app, [*args, "--set", "translation.source=precomputed"])
+    assert pre.exit_code == 0, pre.output
+    assert json.loads((out / "translated.json").read_text())["source"] == "unavailable"
+    assert not [p for p in out.rglob("*") if p.suffix != ".json"]
+    bad = runner.invoke(app, [a if a != str(ckpt) else str(tmp_path / "nope.pth") for a in args])
+    assert bad.exit_code != 0 and "Traceback" not in bad.output
+
+
+def test_test_time_translation_replaces_the_night_images_only(frames, model_file, tmp_path):
+    from pipeline.data.images import read_rgb
+
+    cfg = EvalConfig(bootstrap_resamples=10)
+    on = EvalConfig(bootstrap_resamples=10, test_time_translation=True)
+    plain = run_evaluation(model_file, frames, "robotcar", cfg, progress=False)
+    _write_translations(frames, tmp_path / "copies", lambda rel: read_rgb(frames / rel))
+    same = run_evaluation(model_file, frames, "robotcar", on, progress=False, test_time_dir=tmp_path / "copies")
+    assert same.per_image == plain.per_image  # identical images: identical scores
+    assert same.test_time_translation == {"night": {"target": "night", "images": len(_night_targets(frames)),
+                                                    "checkpoint_sha256": "x"}}
+    assert any("test-time translation" in n for n in same.notes)
+
+    _write_translations(frames, tmp_path / "bright", lambda rel: np.clip(read_rgb(frames / rel).astype(int) * 3,
+                                                                         0, 255).astype(np.uint8))
+    ignored = run_evaluation(model_file, frames, "robotcar", cfg, progress=False, test_time_dir=tmp_path / "bright")
+    assert ignored.per_image == plain.per_image  # the flag off: the folder is not read
+    bright = run_evaluation(model_file, frames, "robotcar", on, progress=False, test_time_dir=tmp_path / "bright")
+    rows = {c: [r for r in bright.per_image if r["condition"] == c] for c in CONDITIONS}
+    before = {c: [r for r in plain.per_image if r["condition"] == c] for c in CONDITIONS}
+    assert rows["day"] == before["day"]
+    assert [r["abs_rel"] for r in rows["night"]] != [r["abs_rel"] for r in before["night"]]
+
+
+def test_test_time_translation_refuses_missing_stale_or_unavailable_translations(frames, model_file, tmp_path):
+    from pipeline.data.errors import DataError
+    from pipeline.data.images import read_rgb
+
+    on = EvalConfig(bootstrap_resamples=10, test_time_translation=True)
+    with pytest.raises(DataError, match="no folder of test-time translations"):
+        run_evaluation(model_file, frames, "robotcar", on, progress=False)
+    with pytest.raises(DataError, match="run the gan_translate_test stage"):
+        run_evaluation(model_file, frames, "robotcar", on, progress=False, test_time_dir=tmp_path / "none")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DataError, match=r"no test-time translation for the test condition\(s\) \['night'\]"):
+        run_evaluation(model_file, frames, "robotcar", on, progress=False, test_time_dir=tmp_path / "empty")
+    root = tmp_path / "stale"
+    _write_translations(frames, root, lambda rel: read_rgb(frames / rel))
+    gone = root / "night" / _night_targets(frames)["image"].iloc[-1]
+    gone.unlink()
+    with pytest.raises(DataError, match="re-run gan_translate_test") as e:
+        run_evaluation(model_file, frames, "robotcar", on, progress=False, test_time_dir=root)
+    assert str(gone) in str(e.value)
+    (root / "night" / "translated.json").write_text(json.dumps({"source": "unavailable", "reason": "precomputed"}))
+    with pytest.raises(DataError, match="precomputed"):
+        run_evaluation(model_file, frames, "robotcar", on, progress=False, test_time_dir=root)

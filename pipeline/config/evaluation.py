@@ -44,6 +44,9 @@ class EvalConfig:
     confidence: Annotated[float, Range(0, 1, low_open=True, high_open=True)] = 0.95
     bootstrap_resamples: Annotated[int, Range(1, 1_000_000)] = 2000
     bootstrap_seed: Seed = 0  # with the condition and cap: reruns give the same intervals
+    # Table 1's "Monodepth2 + CycleGAN": challenging test images translated back to day by the GAN's G_B
+    # (stage gan_translate_test) before the model sees them; day images, GT and pose evaluation unchanged
+    test_time_translation: bool = False
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:

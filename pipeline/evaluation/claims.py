@@ -35,10 +35,10 @@ from pipeline.evaluation.bootstrap import PairedDifference, paired_difference, u
 HOLDS = "holds"
 DOES_NOT_HOLD = "does not hold"
 UNDECIDED = "cannot be decided at this size"
-#: the rows of the benchmark: Monodepth2 on day images (Table 1), the siamese scheme on day + translated images
-#: without L_sd and GCPA (Table 3's Baseline; not Table 1's "Monodepth2 + CycleGAN", which translates the night
-#: test images to day at test time), w/ L_sd, w/ GCPA, Full
-ROLES = ("md2_day", "baseline", "with_sd", "with_gcpa", "full")
+#: the rows of the benchmark: Monodepth2 on day images (Table 1); the same day model tested on night images
+#: translated to day by the CycleGAN (Table 1's "Monodepth2 + CycleGAN", eval.test_time_translation); the
+#: siamese scheme on day + translated images without L_sd and GCPA (Table 3's Baseline), w/ L_sd, w/ GCPA, Full
+ROLES = ("md2_day", "md2_cyclegan", "baseline", "with_sd", "with_gcpa", "full")
 #: +1: higher is better; -1: lower is better
 ORIENTATION = {"abs_rel": -1, "sq_rel": -1, "rmse": -1, "rmse_log": -1, "a1": +1, "a2": +1, "a3": +1}
 
@@ -201,9 +201,10 @@ def evaluate_claims(
 
 def paper_claims(challenging: Sequence[str], day: str, roles: Sequence[str] = ROLES) -> list[Claim]:
     """The paper's depth claims (abstract, §4.3-4.4) for each challenging condition, over the roles of
-    :data:`ROLES`. ``Full is the best`` compares ``full`` with every other role in ``roles`` (the rows that were
-    run); the other claims need their two roles and are reported ``not run`` without them."""
-    others = [r for r in ROLES if r != "full" and r in roles]
+    :data:`ROLES`. ``Full is the best`` compares ``full`` with every other trained row in ``roles`` (the rows
+    that were run; the test-time translation row has its own claim); the other claims need their two roles
+    and are reported ``not run`` without them."""
+    others = [r for r in ROLES if r not in ("full", "md2_cyclegan") and r in roles]
     claims = []
     for cond in challenging:
         claims += [
@@ -211,6 +212,12 @@ def paper_claims(challenging: Sequence[str], day: str, roles: Sequence[str] = RO
                   (Comparison("md2_day", cond, than=day),)),
             Claim(f"translations_help_{cond}", f"Training on CycleGAN translations recovers part of it at {cond}",
                   (Comparison("baseline", cond, y="md2_day"),)),
+            Claim(f"test_time_translation_helps_{cond}",
+                  f"Translating {cond} test images to day recovers part of it (Monodepth2 + CycleGAN, Table 1)",
+                  (Comparison("md2_cyclegan", cond, y="md2_day"),)),
+            Claim(f"full_beats_test_time_translation_{cond}",
+                  f"Full beats the day model on test images translated to day at {cond} (Table 1)",
+                  (Comparison("full", cond, y="md2_cyclegan"),)),
             Claim(f"sd_helps_{cond}", f"L_sd helps at {cond}", (Comparison("with_sd", cond, y="baseline"),)),
             Claim(f"gcpa_helps_{cond}", f"GCPA helps at {cond}", (Comparison("with_gcpa", cond, y="baseline"),)),
             Claim(f"full_best_{cond}", f"Full is the best model at {cond}",

@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from pipeline.config.evaluation import EvalConfig
+from pipeline.data.errors import DataError
 from pipeline.data.images import read_rgb
 from pipeline.evaluation.bootstrap import mean_intervals
 from pipeline.evaluation.inference import (
@@ -53,6 +54,7 @@ from pipeline.evaluation.metrics import (
 )
 from pipeline.evaluation.pose_eval import evaluate_pose, load_pose_model
 from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
+from pipeline.evaluation.test_time import apply_test_time_translation
 from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
 from pipeline.utils.device import resolve_device
 from pipeline.utils.hashing import stable_seed
@@ -96,6 +98,8 @@ class EvaluationResult:
     notes: list[str] = field(default_factory=list)
     pose: dict = field(default_factory=dict)  # {condition: pose metrics} of a learned pose net (pose_eval.py)
     intervals: dict = field(default_factory=dict)  # how the "ci" blocks were drawn: confidence, resamples, seed
+    # {condition: {target, images, checkpoint_sha256}} when the test images were translated to day (test_time.py)
+    test_time_translation: dict = field(default_factory=dict)
 
 
 class MeanDepthPrior:
@@ -308,11 +312,21 @@ def run_evaluation(
     device: Optional[str] = "cpu",
     progress: bool = True,
     log: Callable[[str], None] = lambda _: None,
+    test_time_dir: Optional[str | Path] = None,
 ) -> EvaluationResult:
-    """Evaluate the model at ``model_path`` (``model.pt`` or a Monodepth2 folder) on ``frames_dir``'s test frames."""
+    """Evaluate the model at ``model_path`` (``model.pt`` or a Monodepth2 folder) on ``frames_dir``'s test frames.
+
+    With ``cfg.test_time_translation`` the challenging conditions' test images are read from their day
+    translations under ``test_time_dir`` (:mod:`pipeline.evaluation.test_time`)."""
     protocol = get_protocol(cfg.protocol_of(dataset), dataset)
     test_set = read_test_set(frames_dir, dataset)
     protocol.check_crop(test_set.crop)
+    translated: dict = {}
+    if cfg.test_time_translation:
+        if test_time_dir is None:
+            raise DataError("eval.test_time_translation is true but no folder of test-time translations was given "
+                            "(evaluate --test-time-translations data/translated/test-time/DATASET)")
+        test_set, translated = apply_test_time_translation(test_set, frames_dir, test_time_dir)
     net, meta = load_depth_model(model_path)
     net = net.to(resolve_device(device))
     log(f"{len(test_set.frames)} test frames ({', '.join(f'{c}: {len(test_set.of(c))}' for c in test_set.conditions)})"
@@ -321,6 +335,11 @@ def run_evaluation(
     result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress)
     result.model = meta
     result.notes = _model_notes(meta, test_set) + result.notes
+    result.test_time_translation = translated
+    if translated:
+        result.notes.insert(0, "test-time translation (Table 1's Monodepth2 + CycleGAN): " + "; ".join(
+            f"{c} test images translated to day by the {v['target']} GAN's G_B ({v['images']} images)"
+            for c, v in translated.items()) + "; day images and GT unchanged")
     pose_model = load_pose_model(model_path)
     if pose_model is not None:
         result.pose = evaluate_pose(pose_model[0], pose_model[1], frames_dir, dataset, next(net.parameters()).device,

@@ -7,6 +7,11 @@
 * :func:`copy_precomputed`: the same output from already-translated images
   (``translation.source: precomputed``; ``<precomputed_dir>/<dataset>/<target>/<image path>``, resized
   to network size with ``INTER_AREA`` when needed), e.g. md4all's released ForkGAN images.
+* :func:`translate_test_frames`: the **test** targets of one challenging condition translated back to day
+  with the GAN's other generator (``G_B``: target -> day), for Table 1's "Monodepth2 + CycleGAN" row
+  (paper §4.3: a day-trained model tested on night images translated to day). Written under
+  ``data/translated/test-time/<dataset>/<target>`` with the frames' relative paths; read by ``evaluate``
+  only with ``eval.test_time_translation: true``.
 * :func:`translate_folder`: any folder of PNG/JPEG images with any generator checkpoint.
 
 Inference is deterministic: ``torch.inference_mode``, no randomness, images in a fixed (sorted) order,
@@ -117,6 +122,57 @@ def translate_frames(
         atomic_write_text(tmp / RECORD_FILE, json.dumps(rec, indent=2, sort_keys=True) + "\n")
     seconds = time.perf_counter() - t0
     return rec | {"seconds": round(seconds, 2), "images_per_second": round(n / max(seconds, 1e-9), 2)}
+
+
+def test_targets(df: pd.DataFrame, condition: str) -> pd.DataFrame:
+    """The test targets of ``condition`` (what ``evaluate`` scores), sorted by image path."""
+    rows = df[(df["split"] == "test") & (df["role"] == "target") & (df["condition"] == condition)]
+    return rows.sort_values("image").reset_index(drop=True)
+
+
+def translate_test_frames(
+    checkpoint: Path,
+    frames_dir: Path,
+    df: pd.DataFrame,
+    condition: str,
+    out: Path,
+    record: dict,
+    batch_size: int = 4,
+    device: str = "cpu",
+    progress: Callable[[int, int], None] = lambda *_: None,
+) -> dict:
+    """Translate the test targets of ``condition`` with ``checkpoint`` (a target -> day generator) into ``out``.
+
+    Same relative paths as in ``frames_dir``, plus ``translated.json`` listing the frame ids; ``out`` is
+    replaced atomically. DataError when the manifest has no test target of ``condition``."""
+    rows = test_targets(df, condition)
+    if rows.empty:
+        raise DataError(f"{frames_dir}: no test targets of condition {condition!r} to translate to day")
+    net = load_generator(checkpoint).to(torch.device(device))
+    t0 = time.perf_counter()
+    with atomic_directory(out) as tmp:
+        jobs = [(frames_dir / rel, tmp / rel) for rel in rows["image"]]
+        n = _run(net, jobs, batch_size, torch.device(device), progress)
+        rec = record | {
+            "source": "test",
+            "direction": "to-day",
+            "checkpoint_sha256": sha256_file(checkpoint),
+            "generator": {"ngf": net.ngf, "n_blocks": net.n_blocks},
+            "images": n,
+            "frame_ids": [str(f) for f in rows["frame_id"]],
+        }
+        atomic_write_text(tmp / RECORD_FILE, json.dumps(rec, indent=2, sort_keys=True) + "\n")
+    seconds = time.perf_counter() - t0
+    out_rec = {k: v for k, v in rec.items() if k != "frame_ids"}
+    return out_rec | {"seconds": round(seconds, 2), "images_per_second": round(n / max(seconds, 1e-9), 2)}
+
+
+def record_unavailable(out: Path, record: dict, reason: str) -> dict:
+    """An (empty) output folder whose ``translated.json`` says why there are no translations."""
+    with atomic_directory(out) as tmp:
+        rec = record | {"source": "unavailable", "reason": reason, "images": 0}
+        atomic_write_text(tmp / RECORD_FILE, json.dumps(rec, indent=2, sort_keys=True) + "\n")
+    return rec
 
 
 def copy_precomputed(
