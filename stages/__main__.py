@@ -1,3 +1,3 @@
-from stages.cli import app
+from stages.cli import main
 
-app(prog_name="promptmono")
+main()

@@ -45,6 +45,7 @@ def train(
     records that the translation comes from translation.precomputed_dir."""
     from pipeline.config import ConfigError, to_dict
     from pipeline.data.errors import DataError
+    from pipeline.models.checkpoint import CheckpointError
     from pipeline.translation.domains import domains
     from pipeline.translation.images import ImageError
     from pipeline.translation.train import TRAIN_FILE, run_train
@@ -74,7 +75,7 @@ def train(
         summary = run_train(
             prof, dom, out, seed=cfg.seed, target=target, meta=meta, resume=resume, device=device, progress=typer.echo
         )
-    except (ConfigError, DataError, ImageError) as e:
+    except (ConfigError, DataError, ImageError, CheckpointError) as e:
         fail(str(e))
     write_metrics(metrics, summary)
     typer.echo(

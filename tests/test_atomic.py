@@ -85,3 +85,51 @@ def test_every_file_of_the_tiny_world_and_its_extraction_is_world_readable(tiny_
         if _mode(p) != want:
             bad.append(f"{p}: {oct(_mode(p))} != {oct(want)}")
     assert not bad, bad[:5]
+
+
+def _dead_pid() -> int:
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_the_next_write_removes_what_a_killed_writer_left_and_nothing_else(tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    from pipeline.utils.atomic import remove_stale
+
+    host, dead = socket.gethostname(), _dead_pid()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        out = tmp_path / "frames"
+        stale_dir = tmp_path / f".frames.{host}-{dead}.abc.partial"
+        stale_dir.mkdir()
+        (stale_dir / "half.jpg").write_bytes(b"\xff\xd8")
+        stale_file = tmp_path / f".model.pt.{host}-{dead}.xyz.tmp"
+        stale_file.write_bytes(b"half")
+        running = tmp_path / f".frames.{host}-{live.pid}.def.partial"  # a live writer's: kept
+        running.mkdir()
+        other_host = tmp_path / f".frames.otherhost-{dead}.ghi.partial"  # not provably dead: kept
+        other_host.mkdir()
+        with atomic_directory(out) as tmp:
+            (tmp / "a.txt").write_text("new")
+        assert not stale_dir.exists() and running.is_dir() and other_host.is_dir()
+        assert stale_file.exists()  # another path's leftovers wait for that path's next write
+        atomic_write_bytes(tmp_path / "model.pt", b"complete")
+        assert not stale_file.exists() and (tmp_path / "model.pt").read_bytes() == b"complete"
+    finally:
+        live.kill()
+        live.wait()
+
+    # killed between the two renames: the previous complete output sits at .<name>.old, the path is missing
+    (tmp_path / "gone").mkdir()
+    old = tmp_path / ".gone.old"
+    (tmp_path / "gone").rename(old)
+    (old / "kept.txt").write_text("previous")
+    assert remove_stale(tmp_path / "gone") == [old]
+    assert (tmp_path / "gone" / "kept.txt").read_text() == "previous" and not old.exists()

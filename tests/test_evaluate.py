@@ -295,3 +295,98 @@ def test_test_time_translation_refuses_missing_stale_or_unavailable_translations
     (root / "night" / "translated.json").write_text(json.dumps({"source": "unavailable", "reason": "precomputed"}))
     with pytest.raises(DataError, match="precomputed"):
         run_evaluation(model_file, frames, "robotcar", on, progress=False, test_time_dir=root)
+
+
+# --------------------------------------------------------------------------------------------------
+# Known answers through the stage (issue 15, item 2)
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("c", [0.5, 1.25])
+def test_an_oracle_times_a_constant_scores_zero_scaled_and_its_error_unscaled(frames, c):
+    test_set = read_test_set(frames, "robotcar")
+    scaled_oracle = {f.frame_id: c * load_gt(f, test_set) for f in test_set.frames}
+    median = evaluate_predictions(test_set, scaled_oracle.items(), EvalConfig(scaling="median"), "robotcar_adds")
+    none = evaluate_predictions(test_set, scaled_oracle.items(), EvalConfig(scaling="none"), "robotcar_adds")
+    for condition in CONDITIONS:
+        for cap in CAPS:
+            assert median.metrics[condition][cap]["abs_rel"] == pytest.approx(0.0, abs=1e-12)
+            assert median.metrics[condition]["counts"][cap]["ratio_median"] == pytest.approx(1 / c, rel=1e-12)
+            # unscaled: |c gt - gt| / gt = |1 - c| at every pixel (c * cap stays inside the 80 m clamp)
+            assert none.metrics[condition][cap]["abs_rel"] == pytest.approx(abs(1 - c), rel=1e-12)
+            assert none.metrics[condition]["counts"][cap]["ratio_median"] == 1.0
+
+
+def _constant_depth_model(path: Path, depth_m: float) -> Path:
+    """A model file whose depth head outputs the same depth everywhere (zero weights, bias = its logit)."""
+    torch.manual_seed(0)
+    cfg = ModelConfig()
+    net = DepthNet(cfg)
+    p = (1 / depth_m - 1 / cfg.max_depth) / (1 / cfg.min_depth - 1 / cfg.max_depth)
+    head = net.decoder.dispconv(0).conv
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.fill_(float(np.log(p / (1 - p))))
+    torch.save({"format": "promptmono-depth/1", "dataset": "robotcar", "size": list(SIZE), "depth": net.state_dict(),
+                "pose": None, "params": {"model": to_dict(cfg), "train": {"data": "translated", "profile": "tiny"},
+                                         "pose": {"source": "gt"}}, "steps": 0}, path)
+    return path
+
+
+def test_the_cli_scores_a_constant_depth_model_as_the_hand_computed_figures(frames, tmp_path):
+    """Through the CLI and metrics/<dataset>.json: a model that predicts 20 m everywhere is the flat baseline
+    after median scaling (ratio = median GT / 20 per image) and, with eval.scaling none, scores the mean of
+    |20 - gt| / gt over the pixels the ADDS protocol keeps (computed here from the GT files)."""
+    model = _constant_depth_model(tmp_path / "model.pt", 20.0)
+    test_set = read_test_set(frames, "robotcar")
+    docs = {}
+    for scaling in ("median", "none"):
+        metrics = tmp_path / scaling / "robotcar.json"
+        args = ["evaluate", "--dataset", "robotcar", "--frames", str(frames), "--model", str(model),
+                "--metrics", str(metrics), "--report", str(tmp_path / scaling / "r.md"), "--qualitative",
+                str(tmp_path / scaling / "q.png"), "--bins-csv", str(tmp_path / scaling / "b.csv"),
+                "--device", "cpu", "--params", str(PARAMS), "--set", f"eval.scaling={scaling}",
+                "--set", "eval.bootstrap_resamples=20"]
+        result = CliRunner().invoke(_app(), args)
+        assert result.exit_code == 0, result.output
+        docs[scaling] = json.loads(metrics.read_text())
+    for condition in CONDITIONS:
+        gts = [load_gt(f, test_set) for f in test_set.of(condition)]
+        ratios = [float(np.median(g[g > 0]) / 20.0) for g in gts]
+        for cap_m, cap in zip((40.0, 60.0), CAPS):
+            scaled, flat = docs["median"][condition][cap], docs["median"]["baselines"]["flat"][condition][cap]
+            for m in METRIC_NAMES:
+                assert scaled[m] == pytest.approx(flat[m], rel=1e-5, abs=1e-9), (condition, cap, m)
+            counts = docs["median"][condition]["counts"][cap]
+            assert counts["ratio_median"] == pytest.approx(float(np.median(ratios)), rel=1e-5)
+            per_image = [float(np.mean(np.abs(20.0 - g[(g > 0) & (g <= cap_m)]) / g[(g > 0) & (g <= cap_m)]))
+                         for g in gts if ((g > 0) & (g <= cap_m)).any()]
+            assert docs["none"][condition][cap]["abs_rel"] == pytest.approx(float(np.mean(per_image)), rel=1e-5)
+            assert docs["none"][condition]["counts"][cap]["ratio_median"] == 1.0
+    assert docs["none"]["scaling"] == "none" and docs["median"]["scaling"] == "median"
+
+
+def test_the_cli_reads_test_time_translations_only_when_asked(frames, model_file, tmp_path):
+    """The stage passes --test-time-translations through: with eval.test_time_translation=true the night
+    scores change and metrics/<dataset>.json records which images were replaced; without it, nothing."""
+    from pipeline.data.images import read_rgb
+
+    root = tmp_path / "test-time"
+    _write_translations(frames, root, lambda rel: np.clip(read_rgb(frames / rel).astype(int) * 3, 0, 255)
+                        .astype(np.uint8))
+    docs = {}
+    for flag in ("false", "true"):
+        metrics = tmp_path / flag / "robotcar.json"
+        args = ["evaluate", "--dataset", "robotcar", "--frames", str(frames), "--model", str(model_file),
+                "--test-time-translations", str(root), "--metrics", str(metrics), "--report",
+                str(tmp_path / flag / "r.md"), "--qualitative", str(tmp_path / flag / "q.png"), "--bins-csv",
+                str(tmp_path / flag / "b.csv"), "--device", "cpu", "--params", str(PARAMS),
+                "--set", f"eval.test_time_translation={flag}", "--set", "eval.bootstrap_resamples=20"]
+        result = CliRunner().invoke(_app(), args)
+        assert result.exit_code == 0, result.output
+        docs[flag] = json.loads(metrics.read_text())
+    assert "test_time_translation" not in docs["false"]
+    assert docs["true"]["test_time_translation"]["night"]["images"] == len(_night_targets(frames))
+    assert docs["true"]["day"]["60m"] == docs["false"]["day"]["60m"]
+    assert docs["true"]["night"]["60m"]["abs_rel"] != docs["false"]["night"]["60m"]["abs_rel"]
+    assert "test-time translation" in (tmp_path / "true" / "r.md").read_text()

@@ -235,3 +235,51 @@ def test_export_without_onnx_names_the_extra(files, tmp_path, monkeypatch):
                                          str(tmp_path / "m.onnx")])
     assert result.exit_code == 1 and "pip install -e '.[onnx]'" in result.output
     assert not (tmp_path / "m.onnx").exists()
+
+
+# --------------------------------------------------------------------------------------------------
+# Known answers (issue 15, item 3)
+# --------------------------------------------------------------------------------------------------
+
+
+def test_the_cli_npy_is_the_networks_depth_computed_directly(files, tmp_path):
+    """The .npy equals the depth computed here from the network and the image file (cv2 reads BGR; the
+    checkpoints expect RGB in [0, 1], INTER_AREA to the network size, the scaled disparity resized
+    bilinearly to the image size, depth = 1 / it)."""
+    out = tmp_path / "cli"
+    result = CliRunner().invoke(_app(), ["predict", str(files["images"] / "b.jpg"), "--checkpoint",
+                                         str(files["model"]), "--out", str(out), "--npy", "relative"])
+    assert result.exit_code == 0, result.output
+    got = np.load(out / "b_depth.npy")
+    state = torch.load(files["model"], weights_only=True)
+    cfg = ModelConfig(init_depth_m=None)
+    net = DepthNet(cfg).eval()
+    net.load_state_dict(state["depth"])
+    bgr = cv2.imread(str(files["images"] / "b.jpg"))
+    rgb = cv2.resize(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), SIZE, interpolation=cv2.INTER_AREA)
+    x = torch.from_numpy(rgb.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
+    with torch.no_grad():
+        sigmoid = net(x)[0][0, 0].double().numpy()
+    scaled = 1 / cfg.max_depth + (1 / cfg.min_depth - 1 / cfg.max_depth) * sigmoid
+    h, w = bgr.shape[:2]
+    expected = 1.0 / cv2.resize(scaled.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+    assert got.shape == expected.shape
+    np.testing.assert_allclose(got, expected, rtol=1e-4)
+    # the same image with its channels swapped gives another depth: the check above can tell the order
+    swapped = torch.from_numpy(rgb[..., ::-1].astype(np.float32) / 255.0).permute(2, 0, 1)[None]
+    with torch.no_grad():
+        assert not np.allclose(net(swapped)[0][0, 0].numpy(), sigmoid, rtol=1e-3)
+
+
+def test_a_pure_red_file_reaches_the_network_as_red(files, tmp_path):
+    red = np.zeros((64, 128, 3), np.uint8)
+    red[..., 2] = 255  # BGR on disk: pure red
+    assert cv2.imwrite(str(tmp_path / "red.png"), red)
+    net, meta = load_depth_model(files["model"])
+    seen = []
+    net.register_forward_pre_hook(lambda _module, args: seen.append(args[0].detach().clone()))
+    predict_paths(net, meta, collect_inputs([tmp_path / "red.png"]), tmp_path / "out", progress=False)
+    (x,) = seen
+    assert x.shape == (1, 3, SIZE[1], SIZE[0])
+    assert torch.allclose(x[0, 0], torch.ones(()), atol=1e-6)  # R first, in [0, 1]
+    assert torch.allclose(x[0, 1:], torch.zeros(()), atol=1e-6)

@@ -283,7 +283,8 @@ def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(runner, tiny_ro
         ckpt_state = _state(tmp_path / "ref_ckpt" / "last.pt")
         assert ckpt_state["teacher"] is not None
         assert not _same_weights(ckpt_state["teacher"], ckpt_state["depth"])  # it lags the student
-    args = [sys.executable, "-m", "stages", *_train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt", *extra)]
+    args = [sys.executable, "-m", "stages", *_train_args(tiny_robotcar, tmp_path / "out", tmp_path / "ckpt", *extra),
+            "--metrics", str(tmp_path / "metrics.json")]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     ckpt = tmp_path / "ckpt" / "last.pt"
@@ -305,7 +306,10 @@ def test_sigkill_then_resume_ends_with_the_uninterrupted_weights(runner, tiny_ro
     done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert f"at step {killed_at}/{total}" in done.stdout + done.stderr
-    assert json.loads((tmp_path / "out" / "train.json").read_text())["resumed_from"] == killed_at
+    assert json.loads((tmp_path / "metrics.json").read_text())["resumed_from"] == killed_at
+    # the cached output holds nothing run-dependent: the resumed run's train.json is the uninterrupted one's
+    summary = json.loads((tmp_path / "out" / "train.json").read_text())
+    assert "resumed_from" not in summary and summary == json.loads((reference_out / "train.json").read_text())
     resumed, reference = _state(tmp_path / "out" / "model.pt"), _state(reference_out / "model.pt")
     assert _same_weights(resumed["depth"], reference["depth"])
 
@@ -320,7 +324,9 @@ def test_torchrun_two_cpu_processes_train_and_write_one_checkpoint(tiny_robotcar
     done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     state = _state(tmp_path / "ckpt" / "last.pt")
-    assert state["step"] == 3 and sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["last.pt"]
+    # one checkpoint file (rank 0 writes it) and rank 0's dvclive logs, which the output folder gets at the end
+    assert state["step"] == 3 and sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["dvclive", "last.pt"]
+    assert (tmp_path / "out" / "dvclive" / "metrics.json").is_file()
     model = _state(tmp_path / "out" / "model.pt")
     assert model["steps"] == 3 and model["pose"] is not None and state["pose"] is not None
 

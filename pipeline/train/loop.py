@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -44,12 +45,14 @@ from pipeline.train.state import (
 )
 from pipeline.train.step import DIAGNOSTIC_GROUPS, training_losses
 from pipeline.train.teacher import make_teacher, update_teacher
-from pipeline.utils.atomic import atomic_write_text
+from pipeline.utils.atomic import atomic_directory, atomic_write_text
 from pipeline.utils.device import resolve_device
 from pipeline.utils.hashing import stable_seed, stable_token
 
 LIVE_DIR = "dvclive"
 SUMMARY_FILE = "train.json"
+#: summary keys that depend on the run (wall times, where it resumed): in the stage metrics, not in train.json
+RUN_KEYS = ("resumed_from", "train_seconds", "images_per_second", "seconds")
 
 
 #: train.* keys that never change what a run computes (excluded from the resume fingerprint, so a run
@@ -138,7 +141,8 @@ def run_training(
     device_name: str = "auto",
     progress: Callable[[str], None] = print,
 ) -> dict:
-    """Train one dataset's model; writes ``out/model.pt``, ``out/train.json``, ``out/dvclive``."""
+    """Train one dataset's model; writes ``out/model.pt``, ``out/train.json``, ``out/dvclive`` (all three at the
+    end, atomically: during the run dvclive logs under ``checkpoint_dir/dvclive``)."""
     t_start = time.perf_counter()
     cfg, prof = params.train, params.train.selected()
     info = distributed.from_environment()
@@ -234,7 +238,9 @@ def run_training(
             f"and, being deterministic, diverges again: lower train.profiles.{cfg.profile}.lr (a new run) or check "
             f"the inputs of that step; `--set train.resume=false` starts over.")
 
-    live = _open_live(out, resume=state is not None) if info.is_main else None
+    # dvclive logs into the checkpoint folder while training (it resumes there with the checkpoint) and is
+    # copied into ``out`` with the model at the end: a killed run leaves no partial output folder
+    live = _open_live(checkpoint_dir, resume=state is not None) if info.is_main else None
     bar = None
     if info.is_main:
         from tqdm import tqdm
@@ -300,7 +306,6 @@ def run_training(
             "pose": pose.state_dict() if pose is not None else None, "params": sections,
             "steps": step, "fingerprint": fingerprint,
         }
-        save_atomic(model, out / MODEL_FILE)
         first = history[0]["total"] if history else float("nan")
         last = history[-1]["total"] if history else float("nan")
         summary = {
@@ -312,9 +317,14 @@ def run_training(
             "images_per_second": round(images / seconds, 2) if seconds > 0 else None,
             "seconds": round(time.perf_counter() - t_start, 1), "init": init_info, "curve": history,
         }
-        atomic_write_text(out / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True) + "\n")
         live.summary = {k: v for k, v in summary.items() if k in ("loss_first", "loss_last", "steps")}
         live.end()
+        with atomic_directory(out) as tmp:  # model, summary and logs appear together, or not at all
+            save_atomic(model, tmp / MODEL_FILE)
+            # train.json is part of the cached output: only what a rerun (resumed or not) reproduces
+            reproducible = {k: v for k, v in summary.items() if k not in RUN_KEYS}
+            atomic_write_text(tmp / SUMMARY_FILE, json.dumps(reproducible, indent=2, sort_keys=True) + "\n")
+            shutil.copytree(checkpoint_dir / LIVE_DIR, tmp / LIVE_DIR)
     distributed.barrier(info)
     distributed.shutdown(info)
     return summary

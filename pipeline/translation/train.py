@@ -44,6 +44,7 @@ from torch import nn
 
 from pipeline.config import GanProfile, to_dict
 from pipeline.data.images import read_rgb
+from pipeline.models.checkpoint import load_checkpoint
 from pipeline.models.cyclegan import NLayerDiscriminator, ResnetGenerator, count_parameters, init_weights
 from pipeline.translation.domains import Domains
 from pipeline.translation.images import to_tensor, to_uint8
@@ -218,8 +219,9 @@ class CycleGan:
             net.load_state_dict(state[name], strict=True)
         self.opt_g.load_state_dict(state["opt_G"])
         self.opt_d.load_state_dict(state["opt_D"])
-        self.pool_a.load(state["pool_A"])
-        self.pool_b.load(state["pool_B"])
+        # the state is read on the CPU (load_checkpoint); the pools feed the discriminators on self.device
+        self.pool_a.load([t.to(self.device) for t in state["pool_A"]])
+        self.pool_b.load([t.to(self.device) for t in state["pool_B"]])
         return int(state["epoch"])
 
 
@@ -333,7 +335,7 @@ def run_train(
     model = CycleGan(prof, dev)
     start = 1
     if resume and state_path.exists():
-        start = model.load(torch.load(state_path, map_location=dev, weights_only=True)) + 1
+        start = model.load(load_checkpoint(state_path)) + 1  # weights_only, CheckpointError if refused
         progress(f"resuming after epoch {start - 1}")
     src_a, src_b = ImageSource(dom.a_train), ImageSource(dom.b_train)
     heldout = Heldout.build(dom)

@@ -38,7 +38,7 @@ Outputs under ``out`` (built in a temporary directory that replaces ``out`` only
     gt/<scene>/<token>.npz          sparse GT depth of the test targets
     summary.json                    counts per split x condition, skips, GT statistics, timing
 
-Everything except ``summary.json``'s :data:`TIMING_KEYS` is byte-identical on a rerun and for any worker
+Everything (``summary.json`` leaves out the run-dependent :data:`TIMING_KEYS`) is byte-identical on a rerun and for any worker
 count: each frame is a pure task, rows are sorted, encoders are deterministic.
 """
 
@@ -668,10 +668,12 @@ def run_extract(
                 "points_mean": float(np.mean(gt_points)) if gt_points else 0.0,
                 "coverage_mean": float(np.mean(coverage)) if coverage else 0.0,  # fraction of pixels with GT
             },
-            # run-dependent (TIMING_KEYS): the only bytes of the output that differ between reruns
+            # run-dependent (TIMING_KEYS): returned for the stage metrics, not written into the output
             "seconds": round(seconds, 3),
             "frames_per_second": round(len(tasks) / seconds, 3) if seconds > 0 else None,
             "workers": workers,
         }
-        atomic_write_text(tmp / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        # the file is part of the cached output: only what a rerun reproduces (timings go to the stage metrics)
+        reproducible = {k: v for k, v in summary.items() if k not in TIMING_KEYS}
+        atomic_write_text(tmp / SUMMARY_FILE, json.dumps(reproducible, indent=2, sort_keys=True) + "\n")
     return summary

@@ -13,8 +13,9 @@ of its inputs; rows are sorted). Layout of ``out``:
   (:func:`crop_maps`), so each frame is remapped only at the resolution it needs; intrinsics in
   :mod:`pipeline.data.robotcar.intrinsics`;
 * ``gt/<run>/<t>.png``: test GT depth, 16-bit ``depth * 256`` at 1280x960 (:mod:`.groundtruth`);
-* ``summary.json``: counts, drops, skipped files, and ``seconds`` / ``frames_per_second`` / ``workers``
-  (:data:`TIMING_KEYS`, the only part that differs between identical runs).
+* ``summary.json``: counts, drops, skipped files; the returned summary (the stage metrics) adds ``seconds`` /
+  ``frames_per_second`` / ``workers`` (:data:`TIMING_KEYS`, the only part that differs between identical runs,
+  kept out of the file so a rerun reproduces the output's hash).
 
 Poses (``T_world_cam``, camera = the stereo/left **image** frame: x right, y down, z forward): vehicle
 poses from ``cfg.motion_source``, times ``G_camera_image`` of the model (stereo = vehicle frame,
@@ -668,7 +669,9 @@ def run_extract(
             "frames_per_second": round(len(df) / seconds, 2) if seconds > 0 else None,
             "workers": int(workers),
         }
-        atomic_write_text(tmp / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        # the file is part of the cached output: only what a rerun reproduces (timings go to the stage metrics)
+        reproducible = {k: v for k, v in summary.items() if k not in TIMING_KEYS}
+        atomic_write_text(tmp / SUMMARY_FILE, json.dumps(reproducible, indent=2, sort_keys=True) + "\n")
     return summary
 
 

@@ -1,0 +1,30 @@
+"""The CI subset of the fault benchmark (bench/faults.py --quick): SIGKILL inside a stage of `dvc repro`
+(extraction, training), two `dvc repro` at once and, where the runner may mount a tmpfs, a full disk."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_quick_faults_are_survived(tmp_path):
+    out, js = tmp_path / "faults.md", tmp_path / "faults.json"
+    p = subprocess.run([sys.executable, str(REPO / "bench" / "faults.py"), "--quick", "--out", str(out),
+                        "--json", str(js)], cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert js.is_file(), p.stdout[-3000:] + p.stderr[-3000:]
+    cases = json.loads(js.read_text())["cases"]
+    tried = [c for c in cases if c["tried"]]
+    kills = [c for c in tried if c["fault"].startswith("SIGKILL")]
+    assert len(kills) == 2 and all(c["details"]["killed"] for c in kills), kills
+    lock = next(c for c in tried if "at once" in c["fault"])
+    assert "Unable to acquire lock" in lock["details"]["second_message"] or not lock["survived"]
+    failed = [(c["fault"], c["target"], c["lost"]) for c in tried if not c["survived"]]
+    assert not failed, failed
+    assert p.returncode == 0, p.stdout[-3000:]
