@@ -33,7 +33,9 @@ def train(
     dataset: DatasetOption = None,
     target: TargetOption = None,
     metrics: MetricsOption = None,
-    resume: Annotated[bool, typer.Option(help="Continue from OUT/train_state.pt (written after every epoch).")] = False,
+    resume: Annotated[
+        bool, typer.Option(help="Continue from the work folder's train_state.pt (.OUT.resume/, written every epoch).")
+    ] = False,
     device: DeviceOption = "cpu",
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,

@@ -28,7 +28,7 @@ from pipeline.translation.images import to_tensor, to_uint8
 from pipeline.translation.pool import ImagePool
 from pipeline.translation.schedule import lr_factor
 from pipeline.translation.stats import SetStats, distances
-from pipeline.translation.train import STATE_FILE, checkpoint_name, epoch_indices, preprocess, run_train
+from pipeline.translation.train import STATE_FILE, checkpoint_name, epoch_indices, preprocess, run_train, work_folder
 from pipeline.translation.translate import translate_batch, translate_folder
 from tests.conftest import PARAMS
 
@@ -240,8 +240,10 @@ def test_training_is_deterministic_and_restartable(tmp_path):
     part = tmp_path / "part"
     with pytest.raises(Stop):
         run_train(MICRO, dom, part, seed=3, target="night", meta=meta, progress=stop_after_two)
-    assert (part / STATE_FILE).is_file()
+    assert not part.exists()  # an interrupted run leaves no partial output folder ...
+    assert (work_folder(part) / STATE_FILE).is_file()  # ... only its work folder, to resume from
     run_train(MICRO, dom, part, seed=3, target="night", meta=meta, resume=True)
+    assert not work_folder(part).exists()
     for name in ("G_A", "G_B", "D_A", "D_B"):
         a = torch.load(full / checkpoint_name(name), weights_only=True)
         b = torch.load(part / checkpoint_name(name), weights_only=True)

@@ -31,6 +31,7 @@ import io
 import itertools
 import json
 import math
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -321,8 +322,13 @@ def run_train(
     device: str = "cpu",
     progress: Callable[[str], None] = lambda _: None,
 ) -> dict:
-    """Train one CycleGAN into ``out``; returns the summary (timings, losses, held-out distances)."""
-    out = Path(out)
+    """Train one CycleGAN into ``out``; returns the summary (timings, losses, held-out distances).
+
+    The run works in :func:`work_folder` (beside ``out``, not a DVC output: DVC neither caches nor deletes
+    it, so ``resume`` finds its ``train_state.pt`` after a kill) and replaces ``out`` with it at the end,
+    so ``out`` is complete or absent, never half-written."""
+    final = Path(out)
+    out = work_folder(final)
     state_path = out / STATE_FILE
     if resume and not state_path.exists():
         progress(f"{state_path}: no saved state (never started, or finished): training from scratch")
@@ -386,7 +392,23 @@ def run_train(
     record = _train_record(prof, dom, meta, model)
     atomic_write_text(out / TRAIN_FILE, json.dumps(record, indent=2, sort_keys=True) + "\n")
     state_path.unlink(missing_ok=True)
+    replace_folder(out, final)
     return summary
+
+
+def work_folder(out: Path) -> Path:
+    """Where a run into ``out`` keeps its files until it finishes: ``<parent>/.<name>.resume``."""
+    return out.with_name(f".{out.name}.resume")
+
+
+def replace_folder(src: Path, dst: Path) -> None:
+    """Move the finished folder ``src`` to ``dst``, replacing a previous ``dst`` (renames on one file system)."""
+    old = dst.with_name(f".{dst.name}.old")
+    shutil.rmtree(old, ignore_errors=True)
+    if dst.exists():
+        os.replace(dst, old)
+    os.replace(src, dst)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _train_record(prof: GanProfile, dom: Domains, meta: dict, model: CycleGan) -> dict:

@@ -38,8 +38,8 @@ Outputs under ``out`` (built in a temporary directory that replaces ``out`` only
     gt/<scene>/<token>.npz          sparse GT depth of the test targets
     summary.json                    counts per split x condition, skips, GT statistics, timing
 
-Everything (``summary.json`` leaves out the run-dependent :data:`TIMING_KEYS`) is byte-identical on a rerun and for any worker
-count: each frame is a pure task, rows are sorted, encoders are deterministic.
+Everything (``summary.json`` leaves out the run-dependent :data:`TIMING_KEYS`) is byte-identical on a rerun
+and for any worker count: each frame is a pure task, rows are sorted, encoders are deterministic.
 """
 
 from __future__ import annotations
