@@ -302,8 +302,10 @@ def test_test_time_translation_refuses_missing_stale_or_unavailable_translations
 # --------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("c", [0.5, 1.25])
+@pytest.mark.parametrize("c", [0.5, 1.25, 10.0])
 def test_an_oracle_times_a_constant_scores_zero_scaled_and_its_error_unscaled(frames, c):
+    """c = 10 puts most raw predictions beyond ADDS's 80 m clamp: only scaling before clamping (the ADDS order)
+    gives 0 there; unscaled, only c * cap <= 80 m keeps the clamp out of the |1 - c| answer."""
     test_set = read_test_set(frames, "robotcar")
     scaled_oracle = {f.frame_id: c * load_gt(f, test_set) for f in test_set.frames}
     median = evaluate_predictions(test_set, scaled_oracle.items(), EvalConfig(scaling="median"), "robotcar_adds")
@@ -312,8 +314,9 @@ def test_an_oracle_times_a_constant_scores_zero_scaled_and_its_error_unscaled(fr
         for cap in CAPS:
             assert median.metrics[condition][cap]["abs_rel"] == pytest.approx(0.0, abs=1e-12)
             assert median.metrics[condition]["counts"][cap]["ratio_median"] == pytest.approx(1 / c, rel=1e-12)
-            # unscaled: |c gt - gt| / gt = |1 - c| at every pixel (c * cap stays inside the 80 m clamp)
-            assert none.metrics[condition][cap]["abs_rel"] == pytest.approx(abs(1 - c), rel=1e-12)
+            # unscaled: |c gt - gt| / gt = |1 - c| at every pixel while c * cap stays inside the 80 m clamp
+            if c * float(cap.rstrip("m")) <= 80.0:
+                assert none.metrics[condition][cap]["abs_rel"] == pytest.approx(abs(1 - c), rel=1e-12)
             assert none.metrics[condition]["counts"][cap]["ratio_median"] == 1.0
 
 
