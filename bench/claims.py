@@ -401,10 +401,10 @@ def header(rows: dict[str, dict]) -> list[str]:
                 ". Labelled as such: the learned regime learns day depth on RobotCar but its night depth is worse than "
                 "with dataset poses (reports/bench_selfsup.md), which would confound every night claim."
                 if poses == ["gt"] else "."),
-            "- Not run: Table 1's \"Monodepth2 + CycleGAN\" row (a day-trained model scoring night images "
-            "translated to day at test time, paper §4.3): test-time translation is not implemented. Table 1 here "
-            "is Monodepth2 on day images and the Full model; the translation claim is read from Table 3's baseline "
-            "(trained on day + translated images).",
+            "- Table 1's \"Monodepth2 + CycleGAN\" (paper §4.3) is the day-trained Monodepth2 scoring night test "
+            "images translated to day by the CycleGAN's G_B (`eval.test_time_translation=true`, stage "
+            "`gan_translate_test`; its training is the day row's, restored from the run cache or retrained "
+            "identically). RobotCar only: Table 1 is RobotCar's.",
             f"- Scoring: {', '.join(values('eval.scaling'))} scaling; intervals: percentile bootstrap over test images "
             "(consecutive frames are correlated, so they are optimistic; paired differences cancel what two rows "
             "share).", ""]

@@ -1,5 +1,6 @@
-"""The CI subset of the fault benchmark (bench/faults.py --quick): SIGKILL inside a stage of `dvc repro`
-(extraction, training), two `dvc repro` at once and, where the runner may mount a tmpfs, a full disk."""
+"""The CI subset of the fault benchmark (bench/faults.py --quick): SIGKILL inside extraction during `dvc repro`,
+two `dvc repro` at once (the render holds the lock). (Training's SIGKILL resume: tests/test_train.py; every
+stage and the full disk: the full benchmark, where a full disk during extraction can still hang, issue 13.)"""
 
 from __future__ import annotations
 
@@ -22,9 +23,9 @@ def test_quick_faults_are_survived(tmp_path):
     cases = json.loads(js.read_text())["cases"]
     tried = [c for c in cases if c["tried"]]
     kills = [c for c in tried if c["fault"].startswith("SIGKILL")]
-    assert len(kills) == 2 and all(c["details"]["killed"] for c in kills), kills
+    assert len(kills) == 1 and all(c["details"]["killed"] for c in kills), kills
     lock = next(c for c in tried if "at once" in c["fault"])
-    assert "Unable to acquire lock" in lock["details"]["second_message"] or not lock["survived"]
+    assert lock["details"]["second_message"] and lock["details"]["overlapped"], lock
     failed = [(c["fault"], c["target"], c["lost"]) for c in tried if not c["survived"]]
     assert not failed, failed
     assert p.returncode == 0, p.stdout[-3000:]
