@@ -427,11 +427,25 @@ def kill_inside(repo: Path, stage: str, reference: dict, ref_hashes: dict, secon
 def concurrent_repro(repo: Path, stage: str, reference: dict, ref_hashes: dict, targets: tuple[str, ...],
                      logs: Path) -> Case:
     case = Case("a second `dvc repro` while one runs", stage)
-    fresh_start(repo, reference, stage)
-    first = start([DVC, "repro", "--force", "--single-item", stage], repo, logs / "concurrent-first.log")
-    wait_for_command(first, stage_command_needle(reference, stage))
-    second = sh([DVC, "repro", *targets], repo, timeout=600)
-    overlapped = first.poll() is None  # the first was still running when the second had answered
+    # pause the first run (its whole process group) while the second one tries, so the two meet whatever
+    # the machine's speed; it holds its locks meanwhile and continues afterwards
+    for _ in range(3):
+        fresh_start(repo, reference, stage)
+        first = start([DVC, "repro", "--force", "--single-item", stage], repo, logs / "concurrent-first.log")
+        wait_for_command(first, stage_command_needle(reference, stage))
+        try:
+            os.killpg(first.pid, signal.SIGSTOP)
+            break
+        except ProcessLookupError:  # it finished before it could be paused: start it again
+            first.wait()
+    else:
+        case.tried, case.lost = False, "the first run always finished before it could be paused"
+        return case
+    try:
+        second = sh([DVC, "repro", *targets], repo, timeout=600)
+        overlapped = first.poll() is None  # the first was still running when the second had answered
+    finally:
+        os.killpg(first.pid, signal.SIGCONT)
     rc = first.wait()
     text = second.stdout + second.stderr
     (logs / "concurrent-second.log").write_text(text)

@@ -24,8 +24,9 @@ def test_quick_faults_are_survived(tmp_path):
     tried = [c for c in cases if c["tried"]]
     kills = [c for c in tried if c["fault"].startswith("SIGKILL")]
     assert len(kills) == 1 and all(c["details"]["killed"] for c in kills), kills
-    lock = next(c for c in tried if "at once" in c["fault"])
-    assert lock["details"]["second_message"] and lock["details"]["overlapped"], lock
+    lock = [c for c in cases if "while one runs" in c["fault"]]
+    assert len(lock) == 1 and lock[0]["tried"] and lock[0]["details"]["overlapped"], (lock, p.stdout[-2000:])
+    assert lock[0]["details"]["second_message"], lock
     failed = [(c["fault"], c["target"], c["lost"]) for c in tried if not c["survived"]]
     assert not failed, failed
     assert p.returncode == 0, p.stdout[-3000:]

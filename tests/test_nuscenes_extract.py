@@ -128,8 +128,8 @@ def all_files(root: Path) -> dict[str, bytes]:
 
 def without_timing(files: dict[str, bytes]) -> dict[str, bytes]:
     summary = json.loads(files[ex.SUMMARY_FILE])
-    for key in ex.TIMING_KEYS:
-        summary.pop(key)
+    # the cached summary holds no run-dependent keys (they go to the stage metrics only)
+    assert not [key for key in ex.TIMING_KEYS if key in summary]
     return files | {ex.SUMMARY_FILE: json.dumps(summary, sort_keys=True).encode()}
 
 

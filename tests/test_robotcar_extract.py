@@ -42,8 +42,8 @@ def _files(out: Path) -> dict[str, bytes]:
 def _without_timing(files: dict[str, bytes]) -> dict[str, bytes]:
     out = dict(files)
     summary = json.loads(out.pop(ex.SUMMARY_FILE))
-    for key in ex.TIMING_KEYS:
-        summary.pop(key)
+    # the cached summary holds no run-dependent keys (they go to the stage metrics only)
+    assert not [key for key in ex.TIMING_KEYS if key in summary]
     out[ex.SUMMARY_FILE] = json.dumps(summary, sort_keys=True).encode()
     return out
 

@@ -99,7 +99,7 @@ def test_a_poisoned_cyclegan_training_state_is_refused(tmp_path, marker):
 
     from pipeline.config import GanProfile
     from pipeline.translation.domains import Domains
-    from pipeline.translation.train import STATE_FILE, run_train
+    from pipeline.translation.train import STATE_FILE, run_train, work_folder
 
     images = tmp_path / "images"
     images.mkdir()
@@ -111,7 +111,7 @@ def test_a_poisoned_cyclegan_training_state_is_refused(tmp_path, marker):
         paths.append(p)
     dom = Domains(a_train=paths[:1], b_train=paths[1:], a_test=paths[:1], b_test=paths[1:])
     out = tmp_path / "gan"
-    _poison(out / STATE_FILE, marker)
+    _poison(work_folder(out) / STATE_FILE, marker)  # where a killed run leaves its state
     prof = GanProfile(ngf=8, n_blocks=1, ndf=8, n_epochs=1, n_epochs_decay=0, iterations_per_epoch=1,
                       preprocess="crop", crop_size=32, load_size=32)
     with pytest.raises(CheckpointError, match="untrusted"):
