@@ -1,7 +1,7 @@
 """Faults survived by the DVC pipeline, with a table of what was tried and what was lost (issue 13).
 
     .venv/bin/python bench/faults.py                 # every case: ~15 min on 2 CPU cores (reports/faults.md)
-    .venv/bin/python bench/faults.py --quick         # the CI subset (tests/test_faults.py): extraction only
+    .venv/bin/python bench/faults.py --quick         # the CI subset (tests/test_faults.py): extraction (kill, full disk), lock
     .venv/bin/python bench/faults.py --keep /tmp/f   # keep the scratch repository for a look afterwards
 
 Everything runs in a scratch copy of this checkout (its tracked and untracked, not ignored files, a fresh
@@ -88,9 +88,9 @@ MICRO_PARAMS = {
 QUICK_TARGETS = ("extract_robotcar",)
 QUICK_KILLS = ("extract_robotcar",)
 QUICK_CONCURRENT = "synth"  # long enough (~20 s) for the second run to meet the first
-#: no disk-full case in CI yet: a full disk during extraction can hang the worker pool (issue 13: the workers
-#: exit, multiprocessing.Pool waits for ever); the full run tries it with a time limit and reports it
-QUICK_DISK_FULL: tuple = ()
+#: a full disk during extraction (its workers run on pipeline.utils.workers, where a dead worker is an error;
+#: multiprocessing.Pool hung there once in three tries, issue 13); a hang is still reported after HANG_SECONDS
+QUICK_DISK_FULL = (("extract_robotcar", "--out"),)
 #: the full run's concurrent-run and disk-full cases
 CONCURRENT = "train@robotcar"
 DISK_FULL = (("extract_robotcar", "--out"), ("gan_translate@robotcar-night", "--out"))

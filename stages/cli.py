@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import errno
+import shutil
 import sys
+from pathlib import Path
 
 import typer
 
@@ -69,18 +71,47 @@ def is_no_space(e: BaseException) -> bool:
                                        or "Disk quota exceeded" in str(e))
 
 
+#: below this many free bytes where a stage writes, a dead worker is reported as a full disk
+LOW_SPACE_BYTES = 1 << 20
+
+
+def _free_bytes(path: str) -> int | None:
+    """Free bytes on the file system holding ``path`` (or its nearest existing parent); None if unknown."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return shutil.disk_usage(p).free
+    except OSError:
+        return None
+
+
+def _no_space_message(where: str, why: str, argv: list[str]) -> str:
+    resume = "; training resumes from its last checkpoint" if argv[:1] == ["train"] else ""
+    return (f"error: no space left on the device writing {where} ({why}); nothing half-written was left in place "
+            "and earlier outputs are intact: free space there (or point the output elsewhere) and run the command "
+            f"again{resume}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """``promptmono``: the typer app, with a full disk reported in one line (outputs are written atomically,
     so what was there before is still there, and a training run resumes from its last checkpoint)."""
     argv = sys.argv[1:] if argv is None else argv
+    from pipeline.utils.workers import WorkerDied
+
     try:
         app(args=argv, prog_name="promptmono")
     except OSError as e:
         if not is_no_space(e):
             raise
         where = e.filename or " / ".join(_written_paths(argv)) or "an output"
-        resume = "; training resumes from its last checkpoint" if argv[:1] == ["train"] else ""
-        typer.secho(f"error: no space left on the device writing {where} ({e.strerror or e}); nothing half-written "
-                    "was left in place and earlier outputs are intact: free space there (or point the output "
-                    f"elsewhere) and run the command again{resume}", fg=typer.colors.RED, err=True)
+        typer.secho(_no_space_message(where, e.strerror or str(e), argv), fg=typer.colors.RED, err=True)
+        sys.exit(1)
+    except WorkerDied as e:
+        # a worker that dies on a full disk (seen in extraction) reports nothing: say what the disk says
+        free = {p: _free_bytes(p) for p in _written_paths(argv)}
+        full = [p for p, n in free.items() if n is not None and n < LOW_SPACE_BYTES]
+        message = (_no_space_message(" / ".join(full), "a worker process died with the disk full", argv) if full
+                   else f"error: {e}")
+        typer.secho(message, fg=typer.colors.RED, err=True)
         sys.exit(1)

@@ -1,6 +1,7 @@
 """The CI subset of the fault benchmark (bench/faults.py --quick): SIGKILL inside extraction during `dvc repro`,
-two `dvc repro` at once (the render holds the lock). (Training's SIGKILL resume: tests/test_train.py; every
-stage and the full disk: the full benchmark, where a full disk during extraction can still hang, issue 13.)"""
+two `dvc repro` at once (the render holds the lock), and, where the machine lets us mount a tmpfs (root), a full
+disk during RobotCar extraction. (Training's SIGKILL resume: tests/test_train.py; every stage: the full
+benchmark.)"""
 
 from __future__ import annotations
 
@@ -27,6 +28,10 @@ def test_quick_faults_are_survived(tmp_path):
     lock = [c for c in cases if "while one runs" in c["fault"]]
     assert len(lock) == 1 and lock[0]["tried"] and lock[0]["details"]["overlapped"], (lock, p.stdout[-2000:])
     assert lock[0]["details"]["second_message"], lock
+    full = [c for c in cases if c["fault"].startswith("disk full")]
+    assert len(full) == 1 and full[0]["target"] == "extract_robotcar", full
+    if full[0]["tried"]:  # root only; a hang is reported as rc -9 and "hung" by the benchmark
+        assert full[0]["details"]["rc"] == 1 and "no space left" in full[0]["details"]["error"], full
     failed = [(c["fault"], c["target"], c["lost"]) for c in tried if not c["survived"]]
     assert not failed, failed
     assert p.returncode == 0, p.stdout[-3000:]

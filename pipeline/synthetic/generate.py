@@ -9,7 +9,6 @@ that replaces ``out`` only when all tasks succeeded.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import time
 from dataclasses import dataclass
@@ -21,6 +20,7 @@ from tqdm import tqdm
 from pipeline.config import SynthConfig, to_dict
 from pipeline.synthetic import nuscenes_writer, robotcar_writer
 from pipeline.utils.atomic import atomic_directory
+from pipeline.utils.workers import map_unordered
 
 SUMMARY_FILE = "synthetic_summary.json"
 
@@ -97,13 +97,11 @@ def generate(
         bar = tqdm(total=total, desc="synth", unit="frame", disable=not progress)
         try:
             if workers > 1:
-                # spawn, not fork: forking a process whose OpenCV/BLAS thread pools are running can
-                # deadlock the children (seen under pytest). Each worker gets the plans once.
-                ctx = mp.get_context("spawn")
-                with ctx.Pool(workers, initializer=_init_worker, initargs=(dict(_STATE),)) as pool:
-                    for kind, frames, secs in pool.imap_unordered(_run_task, tasks, chunksize=1):
-                        timings.setdefault(kind, []).append(secs)
-                        bar.update(max(frames, 1))
+                # Each (spawned) worker gets the plans once; a worker that dies raises WorkerDied.
+                for kind, frames, secs in map_unordered(_run_task, tasks, workers, what="the synthetic render",
+                                                        initializer=_init_worker, initargs=(dict(_STATE),)):
+                    timings.setdefault(kind, []).append(secs)
+                    bar.update(max(frames, 1))
             else:
                 for task in tasks:
                     kind, frames, secs = _run_task(task)

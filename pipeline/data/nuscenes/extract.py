@@ -45,7 +45,6 @@ and for any worker count: each frame is a pure task, rows are sorted, encoders a
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -72,6 +71,7 @@ from pipeline.data.nuscenes.groundtruth import (
 )
 from pipeline.geometry.transforms import quat_wxyz_to_matrix
 from pipeline.utils.atomic import atomic_directory, atomic_write_text
+from pipeline.utils.workers import map_unordered
 
 # --------------------------------------------------------------------------------------------------
 # Constants
@@ -480,11 +480,10 @@ def run_tasks(tasks: Sequence[FrameTask], workers: int, progress: bool) -> dict[
     results: dict[str, FrameResult] = {}
     with tqdm(total=len(tasks), desc="extract nuscenes", unit="frame", disable=not progress) as bar:
         if workers > 1 and len(tasks) > 1:
-            # spawn, not fork: forking a process whose OpenCV thread pools are running deadlocks the children.
-            with mp.get_context("spawn").Pool(min(workers, len(tasks)), initializer=_init_worker) as pool:
-                for result in pool.imap_unordered(process_frame, tasks, chunksize=TASK_CHUNKSIZE):
-                    results[result.token] = result
-                    bar.update()
+            for result in map_unordered(process_frame, tasks, min(workers, len(tasks)), what="nuScenes extraction",
+                                        initializer=_init_worker, chunksize=TASK_CHUNKSIZE):
+                results[result.token] = result
+                bar.update()
         else:
             for task in tasks:
                 results[task.token] = process_frame(task)

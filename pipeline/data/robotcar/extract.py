@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing as mp
 import os
 import time
 from contextlib import contextmanager
@@ -53,6 +52,7 @@ from pipeline.data import depth_png, manifest
 from pipeline.data.errors import DataError, truncated_image
 from pipeline.data.robotcar import groundtruth as gtm
 from pipeline.data.robotcar import raw, splits
+from pipeline.utils.workers import map_unordered
 from pipeline.data.robotcar.intrinsics import (
     UNDISTORTED_HEIGHT,
     UNDISTORTED_WIDTH,
@@ -251,9 +251,9 @@ def _single_thread_cv2() -> Iterator[None]:
 
 
 def _execute(tasks: list[tuple], state: dict, workers: int, progress: bool) -> Iterator[tuple]:
-    """Run tasks in-process (workers <= 1) or on a spawn pool; yields results in completion order.
+    """Run tasks in-process (workers <= 1) or on spawned workers; yields results in completion order.
 
-    spawn, not fork: forking a process whose OpenCV thread pool already runs can deadlock the children.
+    A worker that dies without an error raises :class:`pipeline.utils.workers.WorkerDied` (never a hang).
     """
     bar = tqdm(total=len(tasks), desc="extract robotcar", unit="task", disable=not progress)
     try:
@@ -270,11 +270,10 @@ def _execute(tasks: list[tuple], state: dict, workers: int, progress: bool) -> I
                 _STATE.clear()
                 _STATE.update(saved)
         else:
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_init_worker, initargs=(state,)) as pool:
-                for result in pool.imap_unordered(_run_task, tasks, chunksize=POOL_CHUNKSIZE):
-                    yield result
-                    bar.update(1)
+            for result in map_unordered(_run_task, tasks, workers, what="RobotCar extraction",
+                                        initializer=_init_worker, initargs=(state,), chunksize=POOL_CHUNKSIZE):
+                yield result
+                bar.update(1)
     finally:
         bar.close()
 
