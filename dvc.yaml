@@ -58,6 +58,8 @@ stages:
       - ${extract.robotcar.root}
       - pipeline/data/robotcar
       - pipeline/data/depth_png.py
+      - pipeline/data/images.py
+      - pipeline/data/published.py
       - pipeline/data/manifest.py
       - pipeline/data/errors.py
       - pipeline/geometry/__init__.py
@@ -81,11 +83,14 @@ stages:
       - extract.robotcar.test_list
       - extract.robotcar.test_list_format
       - extract.robotcar.adds_mapping
+      - extract.robotcar.adds_unmapped
+      - extract.robotcar.adds_release
       - extract.robotcar.released_gt
       - extract.robotcar.released_gt_format
       - extract.robotcar.test_stride
       - extract.robotcar.gt_window_s
       - extract.robotcar.gt_pose_source
+      - extract.robotcar.skip_corrupt
     outs:
       - data/interim/robotcar
     metrics:
@@ -99,6 +104,7 @@ stages:
       - ${extract.nuscenes.root}
       - pipeline/data/nuscenes
       - pipeline/data/images.py
+      - pipeline/data/published.py
       - pipeline/data/manifest.py
       - pipeline/data/errors.py
       - pipeline/geometry/__init__.py
@@ -116,6 +122,7 @@ stages:
       - extract.nuscenes.size
       - extract.nuscenes.min_speed_mps
       - extract.nuscenes.lidar_min_dist_m
+      - extract.nuscenes.skip_corrupt
     outs:
       - data/interim/nuscenes
     metrics:

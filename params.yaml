@@ -88,12 +88,16 @@ extract:
     test_list: {}                     # run -> community test list (RNW/STEPS test_split.txt, or ADDS val_files.txt)
     test_list_format: rnw             # rnw | adds
     adds_mapping: {}                  # run -> ADDS index -> timestamp mapping file (1209_all_files.txt)
+    adds_unmapped: error              # list names the mapping lacks: error (count + prefixes) | skip (score the rest)
+    adds_release: {}                  # run -> ADDS released test folder (day_val_451; GT in day_val_451_gt):
+                                      # its images and GT are the run's test set (setting M; docs/real_data.md)
     released_gt: {}                   # run -> folder of released GT (ADDS 16-bit PNG /256, STEPS/RNW .npy)
     released_gt_format: npy           # adds_png | npy
     test_stride: 1                    # without a test list: every k-th frame of the test chunks
     gt_window_s: 4.0                  # lms_front accumulation window, +- s (RNW, md4all)
     gt_pose_source: ins               # ins | vo
     workers: 2
+    skip_corrupt: false               # true: drop frames whose PNG is missing/corrupt (listed in summary.json)
   nuscenes:
     root: data/raw/synthetic/nuscenes
     version: v1.0-trainval
@@ -101,6 +105,7 @@ extract:
     min_speed_mps: 0.5                # md4all depth-training subset: mean ego speed >= this
     lidar_min_dist_m: 1.0             # devkit map_pointcloud_to_image min_dist
     workers: 2
+    skip_corrupt: false               # true: drop frames whose blobs are missing/corrupt (listed in summary.json)
 
 translation:
   # CycleGAN day-clear -> night / rain (issue 4; paper §3.2.1 Eq. 3). Defaults of every profile are the

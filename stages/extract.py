@@ -21,19 +21,23 @@ RootOption = Annotated[Optional[Path], typer.Option(help="Raw dataset root (defa
 OutOption = Annotated[Path, typer.Option(help="Output folder (replaced atomically on success).")]
 WorkersOption = Annotated[Optional[int], typer.Option(help="Worker processes (default: extract.<dataset>.workers).")]
 SkipOption = Annotated[
-    bool, typer.Option(help="Skip corrupt images/scans and list them in summary.json instead of failing.")
+    bool, typer.Option(help="Drop frames whose raw files are missing or corrupt and list them in summary.json "
+                       "instead of failing (default: extract.<dataset>.skip_corrupt, so DVC can set it with -S).")
 ]
 
 
 def _result_params(cfg) -> dict:
     """The params that shape the output (not where the tree is mounted, not the worker count)."""
-    return {k: v for k, v in to_dict(cfg).items() if k not in ("root", "workers")}
+    return {k: v for k, v in to_dict(cfg).items() if k not in ("root", "workers", "skip_corrupt")}
 
 
 def _metrics(summary: dict) -> dict:
     """The DVC metrics of an extraction: counts per split x condition, skipped files and timing."""
     keys = ("counts", "seconds", "frames_per_second", "workers")
-    return {k: summary[k] for k in keys if k in summary} | {"skipped_files": len(summary.get("skipped", []))}
+    checks = summary.get("published_counts", {}).get("checks", [])
+    return {k: summary[k] for k in keys if k in summary} | {"skipped_files": len(summary.get("skipped", [])),
+                                                            "published_count_mismatches": sum(not c["matches"]
+                                                                                              for c in checks)}
 
 
 def _print_summary(summary: dict) -> None:
@@ -44,6 +48,13 @@ def _print_summary(summary: dict) -> None:
         typer.echo(json.dumps(extra))
     if summary.get("skipped"):
         typer.secho(f"skipped {len(summary['skipped'])} corrupt files (see summary.json)", fg="yellow")
+    _print_count_warnings(summary)
+
+
+def _print_count_warnings(summary: dict) -> None:
+    """Every split whose count differs from the published one (summary.json: published_counts)."""
+    for line in summary.get("published_counts", {}).get("warnings", []):
+        typer.secho(f"warning: {line}", fg="yellow", err=True)
 
 
 @app.command("robotcar")
@@ -78,12 +89,13 @@ def robotcar(
             setting,
             out,
             workers or cfg.workers,
-            skip_corrupt,
+            skip_corrupt or cfg.skip_corrupt,
             params_used=_result_params(cfg),
         )
     except (DataError, ConfigError) as e:
         fail(str(e))
     typer.echo(format_summary(summary))
+    _print_count_warnings(summary)
     write_metrics(metrics, _metrics(summary))
 
 
@@ -108,7 +120,8 @@ def nuscenes(
     cfg = p.extract.nuscenes
     try:
         summary = run_extract(
-            cfg, Path(root or cfg.root), out, workers or cfg.workers, skip_corrupt, params_used=_result_params(cfg)
+            cfg, Path(root or cfg.root), out, workers or cfg.workers, skip_corrupt or cfg.skip_corrupt,
+            params_used=_result_params(cfg)
         )
     except (DataError, ConfigError) as e:
         fail(str(e))

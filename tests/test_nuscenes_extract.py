@@ -419,7 +419,7 @@ def _corrupt(kind: str, root: Path, df: pd.DataFrame) -> Path:
     return path
 
 
-@pytest.mark.parametrize("kind", ["corrupt_image", "missing_image", "truncated_lidar", "nan_lidar", "far_lidar",
+@pytest.mark.parametrize("kind", ["corrupt_image", "truncated_lidar", "nan_lidar", "far_lidar",
                                   "truncated_table", "pose_without_translation", "pose_with_nan", "zero_intrinsics",
                                   "keyframes_out_of_order"])
 def test_bad_file_raises_naming_it_and_writes_nothing(kind, extracted, bad_tree, tmp_path):
@@ -431,6 +431,53 @@ def test_bad_file_raises_naming_it_and_writes_nothing(kind, extracted, bad_tree,
     assert "\n" not in message and message.startswith(f"{path}: ") and "expected" in message, message
     assert not (out / ex.MANIFEST_FILE).exists()
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
+
+
+def _delete_blobs(root: Path, df: pd.DataFrame) -> list[Path]:
+    """Two CAM_FRONT files (a test keyframe's neighbour sweep, a training keyframe) and a test keyframe's
+    LIDAR_TOP sweep: a partial download."""
+    sds = _raw_sample_data(root)
+    gone = [root / sds[_keyframe(df, "test")["prev_id"]]["filename"],
+            root / sds[_keyframe(df, "train")["frame_id"]]["filename"],
+            _lidar_file(root, _keyframe(df, "test")["frame_id"])]
+    for path in gone:
+        path.unlink()
+    return gone
+
+
+def test_missing_blobs_are_listed_before_any_frame_work(extracted, bad_tree, tmp_path, monkeypatch):
+    gone = _delete_blobs(bad_tree, extracted[1])
+
+    def no_frame_work(task):
+        raise AssertionError("a frame was processed before the missing files were reported")
+
+    monkeypatch.setattr(ex, "process_frame", no_frame_work)
+    with pytest.raises(DataError) as info:
+        ex.run_extract(CFG, bad_tree, tmp_path / "out", workers=1, progress=False)
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(f"{bad_tree}: expected the files the tables list"), message
+    groups = {"/".join(p.relative_to(bad_tree).parts[:2]) for p in gone}
+    assert len(groups) >= 2
+    for path in gone:
+        assert path.name in message
+    for group in groups:
+        n = sum("/".join(p.relative_to(bad_tree).parts[:2]) == group for p in gone)
+        assert f"{group} {n} (first: " in message, (group, message)
+    # the test keyframe lost its LiDAR and its neighbour's image: counted once, as one frame each
+    assert f"got {len(gone)} frames with a missing file" in message, message
+    assert "--skip-corrupt" in message and "extract.nuscenes.skip_corrupt=true" in message
+    assert not (tmp_path / "out").exists()
+
+
+def test_skip_corrupt_drops_frames_with_missing_blobs(extracted, bad_tree, tmp_path):
+    gone = _delete_blobs(bad_tree, extracted[1])
+    summary = ex.run_extract(CFG, bad_tree, tmp_path / "out", workers=2, progress=False, skip_corrupt=True)
+    skipped = {s["file"]: s["error"] for s in summary["skipped"]}
+    assert set(skipped) == {str(p) for p in gone}
+    assert all(e.endswith("got no such file") for e in skipped.values()), skipped
+    got, _ = read_frames(tmp_path / "out" / ex.MANIFEST_FILE)
+    assert _keyframe(extracted[1], "train")["frame_id"] not in set(got["frame_id"])
+    assert len(got) < len(extracted[1])
 
 
 def test_missing_map_masks_are_one_line(bad_tree, tmp_path):

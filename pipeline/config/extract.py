@@ -53,6 +53,10 @@ class RobotCarExtractConfig:
     test_list: dict[str, str] = field(default_factory=dict)  # run -> community test list file
     test_list_format: Literal["rnw", "adds"] = "rnw"  # RNW/STEPS timestamps, or ADDS indices
     adds_mapping: dict[str, str] = field(default_factory=dict)  # run -> ADDS index->timestamp mapping
+    # names of an ADDS list missing from the mapping: error (count, prefixes) | skip (score the mapped ones)
+    adds_unmapped: Literal["error", "skip"] = "error"
+    # run -> folder of ADDS's released test images (day_val_451, night_val_411); GT in <folder>_gt
+    adds_release: dict[str, str] = field(default_factory=dict)
     released_gt: dict[str, str] = field(default_factory=dict)  # run -> folder of released GT depth
     released_gt_format: Literal["adds_png", "npy"] = "npy"
     test_stride: PositiveInt = 1  # without a list: every k-th frame of the test chunks
@@ -60,6 +64,7 @@ class RobotCarExtractConfig:
     gt_window_s: Annotated[float, Range(0, 60, low_open=True)] = 4.0
     gt_pose_source: Literal["ins", "vo"] = "ins"
     workers: Workers = 2
+    skip_corrupt: bool = False  # drop frames whose raw files are missing or corrupt (listed in summary.json)
 
     def __post_init__(self) -> None:
         if self.setting not in self.settings:
@@ -78,6 +83,7 @@ class NuScenesExtractConfig:
     min_speed_mps: NonNegative = 0.5  # md4all static filter for the depth-training subset
     lidar_min_dist_m: NonNegative = 1.0  # devkit map_pointcloud_to_image min_dist
     workers: Workers = 2
+    skip_corrupt: bool = False  # drop frames whose raw files are missing or corrupt (listed in summary.json)
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,9 @@ dataset             str        ``robotcar`` | ``nuscenes``
 sequence            str        RobotCar run folder / nuScenes scene name
 condition           str        ``day-clear`` | ``night`` | ``day-rain``
 split               str        ``train`` | ``test``
-frame_id            str        RobotCar: raw timestamp; nuScenes: CAM_FRONT sample_data token
-timestamp_us        int64      UNIX microseconds
+frame_id            str        RobotCar: raw timestamp (``adds-<index>``: ADDS's released test set); nuScenes:
+                               CAM_FRONT sample_data token
+timestamp_us        int64      UNIX microseconds (ADDS's released test frames: their index; no time is released)
 chunk               Int64      RobotCar download chunk (null for nuScenes)
 role                str        ``target`` | ``neighbour`` (a neighbour-only frame)
 image               str        processed image, relative to the output folder
@@ -70,7 +71,9 @@ FRAME_SCHEMA = pa.schema(
         ("width", pa.int32()),
         ("height", pa.int32()),
         ("gt_depth", pa.string()),
-        ("T_world_cam", pa.list_(pa.float64(), 16)),
+        # a variable-size list, 16 values checked by validate_frames: pyarrow cannot store nulls (a frame without
+        # a pose) in a fixed-size list column of a parquet file
+        ("T_world_cam", pa.list_(pa.float64())),
         ("translation_prev_m", pa.float64()),
         ("translation_next_m", pa.float64()),
         ("speed_mps", pa.float64()),
@@ -78,6 +81,8 @@ FRAME_SCHEMA = pa.schema(
     ]
 )
 FRAME_COLUMNS = tuple(FRAME_SCHEMA.names)
+#: a row-major 4x4 pose
+POSE_VALUES = 16
 _REQUIRED = ("dataset", "sequence", "condition", "split", "frame_id", "timestamp_us", "role", "image",
              "fx", "fy", "cx", "cy", "width", "height")
 
@@ -109,6 +114,11 @@ def validate_frames(df: pd.DataFrame, where: str = "frames") -> None:
             raise ManifestError(f"{where}: {col} of {int(dangling.sum())} rows names no frame of the manifest")
     if (df[["fx", "fy"]] <= 0).any().any() or (df[["width", "height"]] <= 0).any().any():
         raise ManifestError(f"{where}: intrinsics and sizes must be positive")
+    poses = df["T_world_cam"][df["T_world_cam"].notna()]
+    bad_pose = [i for i, p in poses.items() if len(p) != POSE_VALUES or not np.all(np.isfinite(np.asarray(p, float)))]
+    if bad_pose:
+        raise ManifestError(f"{where}: T_world_cam of {len(bad_pose)} rows is not {POSE_VALUES} finite values "
+                            f"(first: row {bad_pose[0]})")
 
 
 def write_frames(path: str | Path, df: pd.DataFrame, metadata: dict[str, Any]) -> None:

@@ -334,7 +334,8 @@ def run_evaluation(
     predictions = predict_test_set(net, meta, test_set, protocol.resize, cfg.batch_size)
     result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress)
     result.model = meta
-    result.notes = _model_notes(meta, test_set) + result.notes
+    result.notes = _model_notes(meta, test_set) + result.notes + [
+        f"test-set size differs from the published one: {w}" for w in test_set.count_warnings]
     result.test_time_translation = translated
     if translated:
         result.notes.insert(0, "test-time translation (Table 1's Monodepth2 + CycleGAN): " + "; ".join(

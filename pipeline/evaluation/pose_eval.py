@@ -80,7 +80,7 @@ def load_pose_model(path: str | Path) -> Optional[tuple[PoseNet, list[int]]]:
 
 def pose_test_chains(frames: pd.DataFrame) -> dict[str, list[list[int]]]:
     """Condition -> chains of row positions of consecutive test frames (module docstring)."""
-    test = frames[frames["split"] == "test"]
+    test = frames[(frames["split"] == "test") & frames["T_world_cam"].notna()]  # ADDS's release has no poses
     out: dict[str, list[list[int]]] = {}
     for (_, condition), group in test.groupby(["sequence", "condition"], sort=True):
         group = group.sort_values("timestamp_us")

@@ -54,6 +54,8 @@ class TestSet:
     crop: Optional[tuple[int, int, int, int]]  # RobotCar extraction crop [x0, y0, w, h]; None: full frame
     setting: Optional[str]  # RobotCar extraction setting name (M | Mstar | paper)
     no_gt: dict[str, int]  # condition -> test targets without GT (left out)
+    #: the extraction's test-split counts that differ from the protocol's published ones (its warnings)
+    count_warnings: tuple[str, ...] = ()
 
     def of(self, condition: str) -> list[EvalFrame]:
         return [f for f in self.frames if f.condition == condition]
@@ -107,8 +109,9 @@ def read_test_set(frames_dir: str | Path, dataset: str) -> TestSet:
         crop, setting = None, None
         first = read_sparse_depth(frames[0].gt)
         gt_size = (first.width, first.height)
+    warnings = tuple(w for w in (meta.get("published_counts") or {}).get("warnings", []) if w.startswith("test "))
     return TestSet(dataset=dataset, frames=frames, conditions=conditions, image_size=sizes[0], gt_size=gt_size,
-                   crop=crop, setting=setting, no_gt=no_gt)
+                   crop=crop, setting=setting, no_gt=no_gt, count_warnings=warnings)
 
 
 def load_gt(frame: EvalFrame, test_set: TestSet) -> np.ndarray:

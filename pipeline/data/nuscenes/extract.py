@@ -58,7 +58,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from pipeline.config import NuScenesExtractConfig, to_dict
-from pipeline.data import manifest
+from pipeline.data import manifest, published
 from pipeline.data.errors import DataError
 from pipeline.data.images import read_bgr
 from pipeline.data.nuscenes.conditions import condition_from_description
@@ -568,6 +568,47 @@ def make_tasks(nusc, frames: Sequence[Frame], root: Path, out: Path, cfg: NuScen
     return tasks
 
 
+#: the published split sizes the counts are compared with (pipeline.data.published)
+PUBLISHED_PROTOCOL = "nuscenes_md4all"
+#: names of missing blobs shown per sensor folder in the error
+MISSING_SHOWN = 3
+
+
+def blob_group(path: Path, root: Path) -> str:
+    """The archive folder a blob belongs to: ``samples/CAM_FRONT``, ``sweeps/CAM_FRONT``, ``samples/LIDAR_TOP``."""
+    parts = Path(path).relative_to(root).parts
+    return "/".join(parts[:2]) if len(parts) > 2 else str(Path(*parts[:-1]) or ".")
+
+
+def missing_blobs(nusc, tasks: Sequence[FrameTask], root: Path) -> dict[str, Path]:
+    """Frame token -> the first of its files (CAM_FRONT image, then the LIDAR_TOP sweep of a GT keyframe) that
+    is not on disk: checked before any frame work, so a partial download fails in seconds, not at the end."""
+    missing: dict[str, Path] = {}
+    for task in tasks:
+        files = [Path(task.src)]
+        if task.gt is not None:
+            files.append(root / nusc.get("sample_data", task.gt.lidar_token)["filename"])
+        for f in files:
+            if not f.is_file():
+                missing[task.token] = f
+                break
+    return missing
+
+
+def missing_blobs_message(root: Path, tasks: Sequence[FrameTask], missing: Mapping[str, Path]) -> str:
+    """One line: how many frames lack a file, grouped by sensor folder with the first few names, and what to do."""
+    groups: dict[str, list[Path]] = {}
+    for path in missing.values():
+        groups.setdefault(blob_group(path, root), []).append(path)
+    listed = "; ".join(
+        f"{group} {len(paths)} (first: {', '.join(p.name for p in sorted(paths)[:MISSING_SHOWN])})"
+        for group, paths in sorted(groups.items())
+    )
+    return (f"{root}: expected the files the tables list for all {len(tasks)} frames, got {len(missing)} frames "
+            f"with a missing file: {listed}; download those archives (docs/real_data.md) or drop these frames with "
+            f"--skip-corrupt (DVC: -S extract.nuscenes.skip_corrupt=true), which lists them in summary.json")
+
+
 def count_table(df: pd.DataFrame) -> dict[str, dict[str, dict[str, int]]]:
     """``{split: {condition: {targets, neighbours, md4all_train}}}`` with zeros for empty cells."""
     out: dict[str, dict[str, dict[str, int]]] = {}
@@ -618,10 +659,16 @@ def run_extract(
     nusc = load_nuscenes(root, cfg.version)
     frames, skipped_scenes = plan_frames(nusc, create_splits_scenes())
     if params_used is None:
-        params_used = {k: v for k, v in to_dict(cfg).items() if k not in ("root", "workers")}
+        params_used = {k: v for k, v in to_dict(cfg).items() if k not in ("root", "workers", "skip_corrupt")}
     with atomic_directory(out) as tmp:
         tasks = make_tasks(nusc, frames, root, tmp, cfg)
-        results = run_tasks(tasks, workers, progress)
+        missing = missing_blobs(nusc, tasks, root)
+        if missing and not skip_corrupt:
+            raise DataError(missing_blobs_message(root, tasks, missing))
+        results = run_tasks([t for t in tasks if t.token not in missing], workers, progress)
+        for token, path in missing.items():
+            results[token] = FrameResult(token, error=f"{path}: expected the {blob_group(path, root)} file its "
+                                                      "sample_data record lists, got no such file")
         failures = [results[t.token] for t in tasks if results[t.token].error]
         if failures and not skip_corrupt:
             raise DataError(failures[0].error)
@@ -633,12 +680,16 @@ def run_extract(
         df = frame_table(frames, rows, cfg)
         counts = count_table(df)
         md4all_size = int(df["md4all_train"].fillna(False).sum())
+        extracted = {("test", c): v["targets"] for c, v in counts["test"].items()} | {("train", "md4all"): md4all_size}
+        count_checks = published.count_report(PUBLISHED_PROTOCOL, published.compare_counts(PUBLISHED_PROTOCOL,
+                                                                                            extracted))
         metadata = {
             "dataset": DATASET,
             "version": cfg.version,
             "root_fingerprint": root_fingerprint(root, cfg.version, df, frames, nusc),
             "params_used": params_used,
             "md4all_train_size": md4all_size,
+            "published_counts": count_checks,
             "image_format": IMAGE_FORMAT,
             "gt": "LIDAR_TOP keyframe via devkit map_pointcloud_to_image, nearest point per rint pixel, 1600x900",
         }
@@ -654,6 +705,7 @@ def run_extract(
             "frames": int(len(df)),
             "md4all_train": md4all_size,
             "counts": counts,
+            "published_counts": count_checks,
             "scenes": {
                 "used": int(df["sequence"].nunique()),
                 "skipped": len(skipped_scenes),

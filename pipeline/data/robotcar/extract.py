@@ -48,10 +48,10 @@ import pandas as pd
 from tqdm import tqdm
 
 from pipeline.config import ConfigError, CropSetting, RobotCarExtractConfig, to_dict
-from pipeline.data import depth_png, manifest
+from pipeline.data import depth_png, manifest, published
 from pipeline.data.errors import DataError, truncated_image
 from pipeline.data.robotcar import groundtruth as gtm
-from pipeline.data.robotcar import raw, splits
+from pipeline.data.robotcar import adds_release, raw, splits
 from pipeline.utils.workers import map_unordered
 from pipeline.data.robotcar.intrinsics import (
     UNDISTORTED_HEIGHT,
@@ -222,7 +222,12 @@ def _run_task(task: tuple) -> tuple:
         if kind == "gt_released":
             src, fmt, dst = args
             return kind, key, None, [], _write_gt(gtm.read_released_gt(Path(src), fmt), Path(dst), -1)
-    except raw.RobotCarFormatError as exc:
+        if kind == "released_image":
+            src, dst = args
+            image = adds_release.process_released_image(Path(src), _STATE["size"], _STATE["crop"])
+            Path(dst).write_bytes(encode_png(image))
+            return kind, key, None, [], {}
+    except (raw.RobotCarFormatError, DataError) as exc:
         return kind, key, str(exc), [], {"corrupt": True}
     raise ValueError(f"unknown task kind {kind!r}")  # pragma: no cover - internal
 
@@ -421,6 +426,12 @@ class RunPlan:
     external: dict[str, str] = field(default_factory=dict)  # sha256 of test list / mapping files
     gt_files: list[Path] = field(default_factory=list)
     lms_files: list[Path] = field(default_factory=list)
+    released: list[adds_release.ReleasedFrame] = field(default_factory=list)  # ADDS's released test frames
+    unmapped: dict = field(default_factory=dict)  # ADDS list names the mapping lacks (adds_unmapped: skip)
+
+    @property
+    def test_count(self) -> int:
+        return len(self.test) + len(self.released)
 
     @property
     def gt_kind(self) -> str:
@@ -448,11 +459,13 @@ def _test_frames(run: RunInputs, cfg: RobotCarExtractConfig) -> tuple[list[split
         map_path = Path(cfg.adds_mapping[run.name])
         mapping = splits.read_adds_mapping(map_path)
         external[str(map_path)] = _sha256(map_path)
-        wanted = []
-        for idx in splits.read_adds_test_list(list_path):
-            if idx not in mapping:
-                raise DataError(f"{map_path}: expected ADDS index {idx} (listed in {list_path}), got no such index")
-            wanted.append((mapping[idx], idx))
+        names = splits.read_adds_test_list(list_path)
+        unmapped = [idx for idx in names if idx not in mapping]
+        if unmapped and cfg.adds_unmapped == "error":
+            raise DataError(unmapped_message(map_path, list_path, names, unmapped))
+        wanted = [(mapping[idx], idx) for idx in names if idx in mapping]
+        if unmapped:
+            external["unmapped"] = unmapped_summary(names, unmapped)  # popped by plan_run
     external[str(list_path)] = _sha256(list_path)
     frames = []
     for t, adds_index in wanted:
@@ -468,6 +481,30 @@ def _test_frames(run: RunInputs, cfg: RobotCarExtractConfig) -> tuple[list[split
     return frames, external
 
 
+#: ADDS names of the mapped traversals start with this; others carry a 4-digit prefix (datasets.md §1.3)
+ADDS_MAPPED_PREFIX = "0000"
+
+
+def unmapped_summary(names: list[str], unmapped: list[str]) -> dict:
+    """``{listed, unmapped, prefixes: {prefix: count}, first: [...]}`` of an ADDS list's unmappable names."""
+    prefixes: dict[str, int] = {}
+    for idx in unmapped:
+        prefixes[idx[:4]] = prefixes.get(idx[:4], 0) + 1
+    return {"listed": len(names), "unmapped": len(unmapped), "prefixes": dict(sorted(prefixes.items())),
+            "first": unmapped[:3]}
+
+
+def unmapped_message(map_path: Path, list_path: Path, names: list[str], unmapped: list[str]) -> str:
+    """One line: how many names of the list the mapping lacks, by prefix, and the two ways on."""
+    info = unmapped_summary(names, unmapped)
+    by_prefix = ", ".join(f"{p}... {n}" for p, n in info["prefixes"].items())
+    return (f"{map_path}: expected every ADDS index of {list_path} ({info['listed']} names), got {info['unmapped']} "
+            f"not in the mapping (by prefix: {by_prefix}; first: {', '.join(info['first'])}); names not starting "
+            f"{ADDS_MAPPED_PREFIX} look like frames of other traversals (an assumption, docs/real_data.md): score "
+            "ADDS's released test images instead (extract.robotcar.adds_release) or set "
+            f"extract.robotcar.adds_unmapped=skip to score the {info['listed'] - info['unmapped']} mapped frames")
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -477,13 +514,26 @@ def plan_run(run: RunInputs, cfg: RobotCarExtractConfig, excluded: frozenset[int
     # chunks are numbered 1..N per traversal and stereo.timestamps lists every frame of every chunk
     # (downloaded or not): a configured chunk beyond the last is a typo that would leave a split empty
     present = {int(c) for c in np.unique(run.chunks)}
-    wanted = set(cfg.train_chunks) | (set(cfg.test_chunks) if run.name not in cfg.test_list else set())
+    own_test = run.name not in cfg.test_list and run.name not in cfg.adds_release
+    wanted = set(cfg.train_chunks) | (set(cfg.test_chunks) if own_test else set())
     beyond = sorted(c for c in wanted if c > max(present, default=0))
     if beyond:
         raise DataError(f"{run.folder / STEREO_TIMESTAMPS}: expected chunks {beyond} "
                         f"(extract.robotcar.train_chunks / test_chunks), got only chunks {sorted(present)}; "
                         "fix the chunk lists")
-    test, external = _test_frames(run, cfg)
+    released: list[adds_release.ReleasedFrame] = []
+    if run.name in cfg.adds_release:
+        names = None
+        if run.name in cfg.test_list:
+            if cfg.test_list_format != "adds":
+                raise ConfigError(f"extract.robotcar.test_list: run {run.name} reads ADDS's released test set "
+                                  "(adds_release), so its list must be an ADDS val_files.txt (test_list_format: adds)")
+            names = splits.read_adds_test_list(cfg.test_list[run.name])
+        released = adds_release.list_released(run.name, cfg.adds_release[run.name], names)
+        test, external = [], {}
+    else:
+        test, external = _test_frames(run, cfg)
+    unmapped = external.pop("unmapped", {})
     test = [f for f in test if f.index not in excluded]
     in_train_chunks = np.isin(run.chunks, cfg.train_chunks)
     test_idx = np.array([f.index for f in test], dtype=np.int64)
@@ -498,8 +548,9 @@ def plan_run(run: RunInputs, cfg: RobotCarExtractConfig, excluded: frozenset[int
     train = splits.select_train(candidates, step, cfg.static_threshold_m)
     in_chunks = np.isin(run.chunks, tuple(cfg.train_chunks) + tuple(cfg.test_chunks))
     png_absent = int((in_chunks & ~run.png_present).sum())
-    gt_source = "released" if run.name in cfg.released_gt else "built"
-    return RunPlan(run, test, train, candidates, step, png_absent, no_pose, gt_source, external=external)
+    gt_source = "released" if run.name in cfg.released_gt or released else "built"
+    return RunPlan(run, test, train, candidates, step, png_absent, no_pose, gt_source, external=external,
+                   released=released, unmapped=unmapped)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -510,6 +561,12 @@ def plan_run(run: RunInputs, cfg: RobotCarExtractConfig, excluded: frozenset[int
 def _plan_gt(plan: RunPlan, cfg: RobotCarExtractConfig, root: Path, camera: Camera, out_dir: Path) -> None:
     run = plan.run
     gt_dir = out_dir / "gt" / run.name
+    for f in plan.released:
+        plan.gt_files.append(f.gt)
+        plan.gt_tasks[f.frame_id] = ("gt_released", (run.name, f.frame_id),
+                                     (str(f.gt), "adds_png", str(gt_dir / f"{f.frame_id}.png")))
+    if plan.released:
+        return
     if plan.gt_source == "released":
         folder = Path(cfg.released_gt[run.name])
         if not folder.is_dir():
@@ -604,6 +661,19 @@ def _rows(plan: RunPlan, k: Intrinsics) -> list[dict]:
                 "md4all_train": None,
             }
         )
+    for f in plan.released:  # ADDS's released test frames: no timestamp, chunk, neighbours or pose
+        rows.append(
+            {
+                "dataset": DATASET, "sequence": run.name, "condition": run.condition, "split": splits.SPLIT_TEST,
+                "frame_id": f.frame_id,
+                "timestamp_us": int(f.index),  # the ADDS index (ADDS releases no timestamps; manifest docstring)
+                "chunk": None, "role": splits.ROLE_TARGET, "image": f"images/{run.name}/{f.frame_id}.png",
+                "prev_id": None, "next_id": None, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+                "width": k.width, "height": k.height, "gt_depth": f"gt/{run.name}/{f.frame_id}.png",
+                "T_world_cam": None, "translation_prev_m": None, "translation_next_m": None, "speed_mps": None,
+                "md4all_train": None,
+            }
+        )
     return rows
 
 
@@ -646,10 +716,14 @@ def run_extract(
     camera = load_camera(root)
     k_model = model_intrinsics(camera.model.fx, camera.model.fy, camera.model.cx, camera.model.cy)
     k_out = processed_intrinsics(k_model, crop)
+    if cfg.adds_release and setting != adds_release.RELEASE_SETTING:
+        raise ConfigError(f"extract.robotcar.adds_release: ADDS's released test images are in the "
+                          f"{adds_release.RELEASE_SETTING} crop; got setting {setting!r} (use -S extract.robotcar."
+                          f"setting={adds_release.RELEASE_SETTING}, or drop adds_release)")
     runs = [load_run(root, name, cfg.runs[name], cfg, camera) for name in sorted(cfg.runs)]
     plans = [plan_run(run, cfg) for run in runs]
     maps = crop_maps(camera.map_x, camera.map_y, crop, exact=EXACT_RESAMPLING)
-    state = {"maps": maps, "skip_corrupt": skip_corrupt, "crop": crop.crop}
+    state = {"maps": maps, "skip_corrupt": skip_corrupt, "crop": crop.crop, "size": crop.size}
     with atomic_directory(out) as tmp:
         for plan in plans:
             _plan_gt(plan, cfg, root, camera, tmp)
@@ -659,9 +733,12 @@ def run_extract(
         skipped = _apply_skips(plans, results, cfg, tmp, skip_corrupt)
         rows = [r for plan in plans for r in _rows(plan, k_out)]
         df = _frame_table(rows)
+        counts = published_count_report(df, setting)
         metadata = _metadata(root, plans, camera, cfg, setting, crop, k_out, params_used)
+        metadata["published_counts"] = counts
         manifest.write_frames(tmp / FRAMES_FILE, df, metadata)
         summary = _summary(plans, df, results, skipped, root, setting, crop, k_out, cfg)
+        summary["published_counts"] = counts
         seconds = time.perf_counter() - start
         summary |= {
             "seconds": round(seconds, 3),
@@ -674,6 +751,18 @@ def run_extract(
     return summary
 
 
+#: the published split sizes a setting's counts are compared with (the RNW/STEPS lists for M*, ADDS's otherwise)
+COUNT_PROTOCOL = {"Mstar": "robotcar_rnw"}
+
+
+def published_count_report(df: pd.DataFrame, setting: str) -> dict:
+    """Target counts per split x condition beside the published ones of the setting's protocol (issue 14)."""
+    targets = df[df["role"] == splits.ROLE_TARGET]
+    extracted = {key: int(n) for key, n in targets.groupby(["split", "condition"]).size().items()}
+    protocol = COUNT_PROTOCOL.get(setting, "robotcar_adds")
+    return published.count_report(protocol, published.compare_counts(protocol, extracted))
+
+
 def _run_all(plans: list[RunPlan], tmp: Path, state: dict, workers: int, progress: bool) -> dict:
     tasks = [task for plan in plans for task in plan.gt_tasks.values()]  # long tasks first
     for plan in plans:
@@ -681,6 +770,9 @@ def _run_all(plans: list[RunPlan], tmp: Path, state: dict, workers: int, progres
         for f in sorted(list(plan.train.frames) + plan.test, key=lambda f: f.index):
             dst = tmp / "images" / run.name / f"{int(run.timestamps[f.index])}.png"
             tasks.append(("image", (run.name, f.index), (str(run.png(f.index)), str(dst))))
+        for f in plan.released:
+            dst = tmp / "images" / run.name / f"{f.frame_id}.png"
+            tasks.append(("released_image", (run.name, f.frame_id), (str(f.image), str(dst))))
     results = {}
     stream = _execute(tasks, state, workers, progress)
     try:
@@ -702,6 +794,13 @@ def _apply_skips(plans: list[RunPlan], results: dict, cfg: RobotCarExtractConfig
             skipped[path] = msg
         if error is not None:
             plan = next(p for p in plans if p.run.name == run_name)
+            if isinstance(index, str):  # a released ADDS frame (image or GT): drop it and both its files
+                skipped[error.split(": ", 1)[0]] = error
+                plan.released = [f for f in plan.released if f.frame_id != index]
+                plan.gt_tasks.pop(index, None)
+                for sub in ("images", "gt"):
+                    (tmp / sub / run_name / f"{index}.png").unlink(missing_ok=True)
+                continue
             skipped[str(plan.run.png(index)) if kind == "image" else error.split(": ", 1)[0]] = error
             if kind == "image":
                 corrupt.setdefault(run_name, set()).add(index)
@@ -713,6 +812,7 @@ def _apply_skips(plans: list[RunPlan], results: dict, cfg: RobotCarExtractConfig
         new = plan_run(plan.run, cfg, frozenset(bad))
         new.gt_tasks = {k: v for k, v in plan.gt_tasks.items() if k not in bad}
         new.scans_absent, new.gt_files, new.lms_files = plan.scans_absent, plan.gt_files, plan.lms_files
+        new.released = plan.released
         after = {f.index for f in list(new.train.frames) + new.test}
         for index in sorted(before - after):
             t = int(plan.run.timestamps[index])
@@ -733,7 +833,11 @@ def _metadata(root, plans, camera, cfg, setting, crop, k_out, params_used) -> di
     external = {}
     for plan in plans:
         external.update(plan.external)
-        if plan.gt_source == "released" and plan.gt_files:
+        if plan.released:
+            folder = Path(cfg.adds_release[plan.run.name])
+            files_read = [f.image for f in plan.released] + [f.gt for f in plan.released]
+            external[str(folder)] = manifest.fingerprint(folder.parent, files_read)
+        elif plan.gt_source == "released" and plan.gt_files:
             folder = Path(cfg.released_gt[plan.run.name])
             external[str(folder)] = manifest.fingerprint(folder, plan.gt_files)
     m = camera.model
@@ -789,6 +893,7 @@ def _summary(plans, df, results, skipped, root, setting, crop, k_out, cfg) -> di
     for plan in plans:
         run = plan.run
         keys = [(plan.gt_kind, (run.name, f.index)) for f in plan.test]
+        keys += [("gt_released", (run.name, f.frame_id)) for f in plan.released]
         stats = [results[key][2] for key in keys if key in results]
         targets = [f for f in plan.train.frames if f.role == splits.ROLE_TARGET]
         runs[run.name] = {
@@ -802,7 +907,10 @@ def _summary(plans, df, results, skipped, root, setting, crop, k_out, cfg) -> di
             "train_sequences": plan.train.sequences,
             "train_targets": len(targets),
             "train_neighbours": len(plan.train.frames) - len(targets),
-            "test": len(plan.test),
+            "test": plan.test_count,
+            "test_source": ("adds_release" if plan.released else "test_list" if run.name in cfg.test_list
+                            else "test_chunks"),
+            **({"adds_unmapped": plan.unmapped} if plan.unmapped else {}),
             "gt_source": plan.gt_source,
             "gt_scans_absent": plan.scans_absent,
             "gt_mean_coverage": round(float(np.mean([s["coverage"] for s in stats])), 5) if stats else None,
