@@ -51,11 +51,33 @@ stages:
       - metrics/synthetic.json:
           cache: false
 
+  raw_index_robotcar:
+    # A small fingerprint of the raw tree (content of timestamps, poses, camera models, test lists; names and
+    # sizes of the image and LiDAR folders): extract_robotcar depends on it, not on the raw root, so DVC never
+    # hashes the images (issue 14). Runs on every repro (seconds); unchanged bytes leave the extraction cached.
+    # A raw file rewritten in place with the same size is not seen: then `dvc repro --force extract_robotcar`.
+    desc: Fingerprint of the RobotCar raw tree the extraction reads (pipeline/data/raw_index.py).
+    cmd: python -m stages extract index robotcar --out data/interim/robotcar.index.json
+    always_changed: true
+    deps:
+      - ${extract.robotcar.root}/models
+      - pipeline/data/raw_index.py
+      - stages/extract.py
+    params:
+      - extract.robotcar.root
+      - extract.robotcar.runs
+      - extract.robotcar.test_list
+      - extract.robotcar.adds_mapping
+      - extract.robotcar.released_gt
+      - extract.robotcar.adds_release
+    outs:
+      - data/interim/robotcar.index.json
+
   extract_robotcar:
     desc: RobotCar stereo/left -> processed frames, train triplets, test GT from lms_front (issue 3).
     cmd: python -m stages extract robotcar --out data/interim/robotcar --metrics metrics/extract/robotcar.json
     deps:
-      - ${extract.robotcar.root}
+      - data/interim/robotcar.index.json
       - pipeline/data/robotcar
       - pipeline/data/depth_png.py
       - pipeline/data/images.py
@@ -97,11 +119,27 @@ stages:
       - metrics/extract/robotcar.json:
           cache: false
 
+  raw_index_nuscenes:
+    # As raw_index_robotcar: the version's tables by content, the CAM_FRONT / LIDAR_TOP / maps folders by names
+    # and sizes; extract_nuscenes depends on it instead of the dataroot (~300 GB for v1.0-trainval).
+    desc: Fingerprint of the nuScenes dataroot the extraction reads (pipeline/data/raw_index.py).
+    cmd: python -m stages extract index nuscenes --out data/interim/nuscenes.index.json
+    always_changed: true
+    deps:
+      - ${extract.nuscenes.root}/${extract.nuscenes.version}
+      - pipeline/data/raw_index.py
+      - stages/extract.py
+    params:
+      - extract.nuscenes.root
+      - extract.nuscenes.version
+    outs:
+      - data/interim/nuscenes.index.json
+
   extract_nuscenes:
     desc: nuScenes CAM_FRONT keyframes + neighbours, md4all subset, val LIDAR_TOP GT (issue 3).
     cmd: python -m stages extract nuscenes --out data/interim/nuscenes --metrics metrics/extract/nuscenes.json
     deps:
-      - ${extract.nuscenes.root}
+      - data/interim/nuscenes.index.json
       - pipeline/data/nuscenes
       - pipeline/data/images.py
       - pipeline/data/published.py
@@ -143,6 +181,7 @@ stages:
         - pipeline/models/cyclegan.py
         - pipeline/models/checkpoint.py
         - pipeline/translation/train.py
+        - pipeline/translation/reuse.py
         - pipeline/translation/domains.py
         - pipeline/translation/images.py
         - pipeline/data/images.py
@@ -161,6 +200,7 @@ stages:
         - translation.seed
         - translation.profile
         - translation.profiles
+        - translation.reuse.${key}
       outs:
         - models/cyclegan/${key}
       metrics:

@@ -112,6 +112,12 @@ translation:
   # original CycleGAN's (models.md §4: junyanz/pytorch-CycleGAN-and-pix2pix options and networks.py).
   source: train                       # train: train a GAN per target | precomputed: copy images from precomputed_dir
   precomputed_dir: data/external/translated   # <dir>/<dataset>/<target>/<manifest image path> (source=precomputed)
+  reuse:                              # key -> a trained GAN folder (a copy of models/cyclegan/<key>) that gan_train@key
+                                      # copies instead of training (a crop change keeps the GAN; docs/real_data.md);
+                                      # null = train. One param per key, so setting one reruns only that GAN.
+    robotcar-night: null
+    nuscenes-night: null
+    nuscenes-rain: null
   seed: 0                             # torch init; data order, crops, flips and pool draws per (seed, epoch)
   profile: demo                       # which entry of `profiles` is trained; use faithful on real data
   translate_batch_size: 1             # images per generator call (can move rare pixels by 1/255); 1 is fastest on

@@ -127,3 +127,74 @@ def nuscenes(
         fail(str(e))
     _print_summary(summary)
     write_metrics(metrics, _metrics(summary))
+
+
+index_app = typer.Typer(
+    help="Write a small fingerprint of a raw tree (content of its timestamps, poses, tables, camera models, "
+    "test lists; names and sizes of its image and LiDAR folders). The extract stages depend on it instead of the "
+    "raw root, so DVC never hashes the images themselves (pipeline/data/raw_index.py).",
+    no_args_is_help=True,
+)
+app.add_typer(index_app, name="index")
+IndexOutOption = Annotated[Path, typer.Option(help="Index JSON to write (atomically).")]
+
+
+def _write_index(out: Path, index: dict, started: float) -> None:
+    import time
+
+    from pipeline.utils.atomic import atomic_write_text
+
+    atomic_write_text(out, json.dumps(index, indent=1, sort_keys=True) + "\n")
+    blobs = [b for b in _blob_entries(index) if not b.get("absent")]
+    files, size = sum(b["files"] for b in blobs), sum(b["bytes"] for b in blobs)
+    typer.echo(f"wrote {out}: {files} blob files ({size / 1e9:.2f} GB) by name and size, "
+               f"in {time.perf_counter() - started:.1f} s")
+
+
+def _blob_entries(index: dict) -> list[dict]:
+    if index["dataset"] == "robotcar":
+        return [b for run in index["runs"].values() for b in run["blobs"].values()]
+    return list(index["blobs"].values())
+
+
+@index_app.command("robotcar")
+def index_robotcar(
+    out: IndexOutOption,
+    root: RootOption = None,
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """The index of the RobotCar root for extract.robotcar.runs, with the test lists, mappings, released GT and
+    ADDS release folders the params name."""
+    import time
+
+    from pipeline.data.raw_index import external_paths, robotcar_index
+
+    started = time.perf_counter()
+    cfg = load(params, set_).extract.robotcar
+    root = Path(root or cfg.root)
+    if not root.is_dir():
+        fail(f"{root}: expected the RobotCar root (extract.robotcar.root), got no such directory")
+    external = external_paths([cfg.test_list, cfg.adds_mapping, cfg.released_gt, cfg.adds_release])
+    _write_index(out, robotcar_index(root, cfg.runs, external), started)
+
+
+@index_app.command("nuscenes")
+def index_nuscenes(
+    out: IndexOutOption,
+    root: RootOption = None,
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """The index of the nuScenes dataroot: the version's tables by content, the CAM_FRONT / LIDAR_TOP / maps
+    folders by names and sizes."""
+    import time
+
+    from pipeline.data.raw_index import nuscenes_index
+
+    started = time.perf_counter()
+    cfg = load(params, set_).extract.nuscenes
+    root = Path(root or cfg.root)
+    if not root.is_dir():
+        fail(f"{root}: expected the nuScenes dataroot (extract.nuscenes.root), got no such directory")
+    _write_index(out, nuscenes_index(root, cfg.version), started)

@@ -44,7 +44,8 @@ def train(
     images of one dataset (translation.profile selects the configuration; faithful = the original
     CycleGAN). Logs losses, held-out distances and a per-epoch sample grid (day | translated | cycled)
     with dvclive; checkpoints use the original key names. With translation.source=precomputed it only
-    records that the translation comes from translation.precomputed_dir."""
+    records that the translation comes from translation.precomputed_dir; with translation.reuse.<key> set it
+    copies that trained GAN instead of training (a crop change then keeps the GAN)."""
     from pipeline.config import ConfigError, to_dict
     from pipeline.data.errors import DataError
     from pipeline.models.checkpoint import CheckpointError
@@ -62,6 +63,16 @@ def train(
             atomic_write_text(tmp / TRAIN_FILE, json.dumps(rec, indent=2, sort_keys=True) + "\n")
         write_metrics(metrics, rec)
         typer.echo(f"translation.source=precomputed: no training; images come from {cfg.precomputed_dir}")
+        return
+    if cfg.reuse.get(key):
+        from pipeline.translation.reuse import ReuseError, reuse_trained
+
+        try:
+            rec = reuse_trained(cfg.reuse[key], out, meta)
+        except (ReuseError, CheckpointError) as e:
+            fail(str(e))
+        write_metrics(metrics, rec)
+        typer.echo(f"translation.reuse: {key} copied from {cfg.reuse[key]} (no training)")
         return
     if frames is None:
         fail("--frames is required to train")

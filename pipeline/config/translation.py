@@ -108,9 +108,15 @@ class TranslationConfig:
     targets: Annotated[dict[str, TargetSpec], NonEmpty()] = field(default_factory=_default_targets)
     # images per generator call when translating (may change rare pixels by 1/255)
     translate_batch_size: Annotated[int, Range(1, 1024)] = 4
+    # key -> folder of a GAN trained earlier: gan_train@<key> copies it instead of training (pipeline/translation/reuse.py)
+    reuse: dict[str, Optional[FilePath]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.selected()  # params.yaml is valid as a whole, whatever the command
+        unknown = sorted(set(self.reuse) - set(self.targets))
+        if unknown:
+            raise ConfigError(f"translation.reuse: unknown GAN keys {unknown}; defined in translation.targets: "
+                              f"{sorted(self.targets)}")
 
     def selected(self, name: str | None = None) -> GanProfile:
         name = name or self.profile
