@@ -1,7 +1,7 @@
 """Faults survived by the DVC pipeline, with a table of what was tried and what was lost (issue 13).
 
     .venv/bin/python bench/faults.py                 # every case: ~15 min on 2 CPU cores (reports/faults.md)
-    .venv/bin/python bench/faults.py --quick         # the CI subset (tests/test_faults.py): extraction (kill, full disk), lock
+    .venv/bin/python bench/faults.py --quick         # CI (tests/test_faults.py): extraction (kill, full disk), lock
     .venv/bin/python bench/faults.py --keep /tmp/f   # keep the scratch repository for a look afterwards
 
 Everything runs in a scratch copy of this checkout (its tracked and untracked, not ignored files, a fresh

@@ -49,7 +49,8 @@ def test_index_deps_and_gan_reuse_under_dvc(tmp_path):
     f = _faults()
     repo = f.make_scratch(tmp_path / "repo")
     first = f.sh([f.DVC, "repro", "gan_train@robotcar-night"], repo, check=True).stdout
-    assert _ran(first, "raw_index_robotcar") and _ran(first, "extract_robotcar") and _ran(first, "gan_train@robotcar-night")
+    for stage in ("raw_index_robotcar", "extract_robotcar", "gan_train@robotcar-night"):
+        assert _ran(first, stage), stage
     # the index: a touched raw image (new mtime, same bytes) leaves the extraction cached; a changed one does not
     png = sorted((repo / "data/raw/synthetic/robotcar/2014-12-09-13-21-02/stereo/left").glob("*.png"))[0]
     os.utime(png, (1, 1))

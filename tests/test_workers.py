@@ -8,7 +8,6 @@ hanging the suite.
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import textwrap
@@ -88,7 +87,8 @@ def test_a_failing_initializer_is_an_error_not_a_hang(tmp_path):
         def ident(x):
             return x
         if __name__ == "__main__":
-            assert sorted(map_unordered(ident, range(4), 2, what="init job", initializer=init, initargs=(False,))) == [0, 1, 2, 3]
+            got = map_unordered(ident, range(4), 2, what="init job", initializer=init, initargs=(False,))
+            assert sorted(got) == [0, 1, 2, 3]
             try:
                 list(map_unordered(ident, range(4), 2, what="init job", initializer=init, initargs=(True,)))
             except WorkerDied as e:

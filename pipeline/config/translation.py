@@ -108,7 +108,7 @@ class TranslationConfig:
     targets: Annotated[dict[str, TargetSpec], NonEmpty()] = field(default_factory=_default_targets)
     # images per generator call when translating (may change rare pixels by 1/255)
     translate_batch_size: Annotated[int, Range(1, 1024)] = 4
-    # key -> folder of a GAN trained earlier: gan_train@<key> copies it instead of training (pipeline/translation/reuse.py)
+    # key -> folder of a GAN trained earlier: gan_train@<key> copies it instead of training (translation/reuse.py)
     reuse: dict[str, Optional[FilePath]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -31,7 +31,6 @@ import io
 import itertools
 import json
 import math
-import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -52,7 +51,7 @@ from pipeline.translation.images import to_tensor, to_uint8
 from pipeline.translation.pool import ImagePool
 from pipeline.translation.schedule import lr_factor
 from pipeline.translation.stats import SetStats, distances
-from pipeline.utils.atomic import atomic_write_bytes, atomic_write_text
+from pipeline.utils.atomic import atomic_write_bytes, atomic_write_text, replace_folder
 
 STATE_FILE = "train_state.pt"
 TRAIN_FILE = "train.json"
@@ -399,16 +398,6 @@ def run_train(
 def work_folder(out: Path) -> Path:
     """Where a run into ``out`` keeps its files until it finishes: ``<parent>/.<name>.resume``."""
     return out.with_name(f".{out.name}.resume")
-
-
-def replace_folder(src: Path, dst: Path) -> None:
-    """Move the finished folder ``src`` to ``dst``, replacing a previous ``dst`` (renames on one file system)."""
-    old = dst.with_name(f".{dst.name}.old")
-    shutil.rmtree(old, ignore_errors=True)
-    if dst.exists():
-        os.replace(dst, old)
-    os.replace(src, dst)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def _train_record(prof: GanProfile, dom: Domains, meta: dict, model: CycleGan) -> dict:

@@ -118,11 +118,18 @@ def atomic_directory(path: str | Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    replace_folder(tmp, path)
+
+
+def replace_folder(src: str | Path, dst: str | Path) -> None:
+    """Move the finished folder ``src`` to ``dst`` (same file system), replacing a previous ``dst``: the old
+    one is renamed to ``.<name>.old`` first, so ``dst`` is at every moment the old or the new folder."""
+    src, dst = Path(src), Path(dst)
     old = None
-    if path.exists():
-        old = path.with_name(f".{path.name}.old")
+    if dst.exists():
+        old = dst.with_name(f".{dst.name}.old")
         shutil.rmtree(old, ignore_errors=True)
-        os.replace(path, old)
-    os.replace(tmp, path)
+        os.replace(dst, old)
+    os.replace(src, dst)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)

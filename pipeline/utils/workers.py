@@ -59,22 +59,21 @@ def map_unordered(fn: Callable[[T], R], items: Iterable[T], workers: int, *, wha
             in_flight.add(executor.submit(_run_chunk, fn, chunk))
             return True
 
-        while len(in_flight) < 2 * workers and submit_next():
-            pass
-        while in_flight:
-            done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
-            for future in done:
-                in_flight.discard(future)
-                try:
+        try:
+            while len(in_flight) < 2 * workers and submit_next():
+                pass
+            while in_flight:
+                done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                for future in done:
+                    in_flight.discard(future)
                     results = future.result()
-                except BrokenProcessPool as exc:
-                    raise WorkerDied(
-                        f"a worker process of {what} died without reporting an error (killed, out of memory, "
-                        f"or a crash in a library); rerun with one worker (--workers 1) to see the error in this "
-                        f"process"
-                    ) from exc
-                yield from results
-                submit_next()
+                    yield from results
+                    submit_next()  # raises BrokenProcessPool too, once a worker has died
+        except BrokenProcessPool as exc:
+            raise WorkerDied(
+                f"a worker process of {what} died without reporting an error (killed, out of memory, or a crash "
+                "in a library); rerun with one worker (--workers 1) to see the error in this process"
+            ) from exc
     finally:
         for future in in_flight:
             future.cancel()

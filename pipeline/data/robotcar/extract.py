@@ -50,9 +50,8 @@ from tqdm import tqdm
 from pipeline.config import ConfigError, CropSetting, RobotCarExtractConfig, to_dict
 from pipeline.data import depth_png, manifest, published
 from pipeline.data.errors import DataError, truncated_image
-from pipeline.data.robotcar import groundtruth as gtm
 from pipeline.data.robotcar import adds_release, raw, splits
-from pipeline.utils.workers import map_unordered
+from pipeline.data.robotcar import groundtruth as gtm
 from pipeline.data.robotcar.intrinsics import (
     UNDISTORTED_HEIGHT,
     UNDISTORTED_WIDTH,
@@ -61,6 +60,7 @@ from pipeline.data.robotcar.intrinsics import (
     processed_intrinsics,
 )
 from pipeline.utils.atomic import atomic_directory, atomic_write_text
+from pipeline.utils.workers import map_unordered
 
 DATASET = "robotcar"
 CAMERA_MODEL_NAME = "stereo_wide_left"  # the model of stereo/left (formats.md A5)
