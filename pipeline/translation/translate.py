@@ -27,7 +27,7 @@ import hashlib
 import json
 import time
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, Optional, Sequence
 
 import cv2
 import numpy as np
@@ -107,19 +107,29 @@ def translate_frames(
     progress: Callable[[int, int], None] = lambda *_: None,
 ) -> dict:
     """Translate the frames the samples of ``df`` need into ``out`` (replaced atomically)."""
-    net = load_generator(checkpoint).to(torch.device(device))
     rows = _needed(df, frames_dir)
+    return _translate_rows(checkpoint, frames_dir, rows, out, record | {"source": "train"}, batch_size, device,
+                           progress)
+
+
+def _translate_rows(checkpoint: Path, frames_dir: Path, rows: pd.DataFrame, out: Path, record: dict,
+                    batch_size: int, device: str, progress: Callable[[int, int], None],
+                    listed: Optional[list[str]] = None) -> dict:
+    """Translate ``rows["image"]`` of ``frames_dir`` with ``checkpoint`` into ``out`` (replaced atomically),
+    with ``translated.json`` = ``record`` + the checkpoint, the generator and the count (+ ``frame_ids`` =
+    ``listed``, kept out of the returned summary). The summary adds the timings."""
+    net = load_generator(checkpoint).to(torch.device(device))
     t0 = time.perf_counter()
     with atomic_directory(out) as tmp:
         jobs = [(frames_dir / rel, tmp / rel) for rel in rows["image"]]
         n = _run(net, jobs, batch_size, torch.device(device), progress)
         rec = record | {
-            "source": "train",
             "checkpoint_sha256": sha256_file(checkpoint),
             "generator": {"ngf": net.ngf, "n_blocks": net.n_blocks},
             "images": n,
         }
-        atomic_write_text(tmp / RECORD_FILE, json.dumps(rec, indent=2, sort_keys=True) + "\n")
+        written = rec | ({"frame_ids": listed} if listed is not None else {})
+        atomic_write_text(tmp / RECORD_FILE, json.dumps(written, indent=2, sort_keys=True) + "\n")
     seconds = time.perf_counter() - t0
     return rec | {"seconds": round(seconds, 2), "images_per_second": round(n / max(seconds, 1e-9), 2)}
 
@@ -148,23 +158,8 @@ def translate_test_frames(
     rows = test_targets(df, condition)
     if rows.empty:
         raise DataError(f"{frames_dir}: no test targets of condition {condition!r} to translate to day")
-    net = load_generator(checkpoint).to(torch.device(device))
-    t0 = time.perf_counter()
-    with atomic_directory(out) as tmp:
-        jobs = [(frames_dir / rel, tmp / rel) for rel in rows["image"]]
-        n = _run(net, jobs, batch_size, torch.device(device), progress)
-        rec = record | {
-            "source": "test",
-            "direction": "to-day",
-            "checkpoint_sha256": sha256_file(checkpoint),
-            "generator": {"ngf": net.ngf, "n_blocks": net.n_blocks},
-            "images": n,
-            "frame_ids": [str(f) for f in rows["frame_id"]],
-        }
-        atomic_write_text(tmp / RECORD_FILE, json.dumps(rec, indent=2, sort_keys=True) + "\n")
-    seconds = time.perf_counter() - t0
-    out_rec = {k: v for k, v in rec.items() if k != "frame_ids"}
-    return out_rec | {"seconds": round(seconds, 2), "images_per_second": round(n / max(seconds, 1e-9), 2)}
+    return _translate_rows(checkpoint, frames_dir, rows, out, record | {"source": "test", "direction": "to-day"},
+                           batch_size, device, progress, listed=[str(f) for f in rows["frame_id"]])
 
 
 def record_unavailable(out: Path, record: dict, reason: str) -> dict:
