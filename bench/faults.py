@@ -94,6 +94,9 @@ QUICK_DISK_FULL = (("extract_robotcar", "--out"),)
 #: the full run's concurrent-run and disk-full cases
 CONCURRENT = "train@robotcar"
 DISK_FULL = (("extract_robotcar", "--out"), ("gan_translate@robotcar-night", "--out"))
+#: the folders a stage writes its directory output in before moving it into place (atomic_directory; the
+#: CycleGAN's resumable work folder)
+WORK_SUFFIXES = (".partial", ".resume")
 #: a stage command on a full disk that has not exited after this long is reported as hung
 HANG_SECONDS = 300
 DEBRIS = re.compile(r"(\.partial|\.tmp|^\..*\.old)$")
@@ -330,7 +333,8 @@ def kill_trigger(repo: Path, lock: dict, stage: str, fraction: float):
 
     * training (``--checkpoints``): the checkpoint has been replaced ``k`` times (``k`` of the run's steps,
       one checkpoint per step in :data:`MICRO_PARAMS`), so the kill lands between two steps' worth of work;
-    * a directory output: its temporary ``.partial`` folder holds ``k`` of the reference's files;
+    * a directory output: its temporary ``.partial`` folder (or a CycleGAN's ``.resume`` work folder) holds
+      ``k`` of the reference's files;
     * otherwise None (the kill is timed instead)."""
     cmd = lock[stage]["cmd"].split()
     if "--checkpoints" in cmd:
@@ -352,7 +356,8 @@ def kill_trigger(repo: Path, lock: dict, stage: str, fraction: float):
             prefix = f".{out.name}."
 
             def partial_files(out: Path = out, prefix: str = prefix, k: int = k) -> bool:
-                for tmp in out.parent.glob(f"{prefix}*.partial"):
+                work = [p for suffix in WORK_SUFFIXES for p in out.parent.glob(f"{prefix}*{suffix}")]
+                for tmp in work:
                     with contextlib.suppress(OSError):
                         if sum(1 for p in tmp.rglob("*") if p.is_file()) >= k:
                             return True
