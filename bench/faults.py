@@ -356,7 +356,7 @@ def kill_trigger(repo: Path, lock: dict, stage: str, fraction: float):
             prefix = f".{out.name}."
 
             def partial_files(out: Path = out, prefix: str = prefix, k: int = k) -> bool:
-                work = [p for suffix in WORK_SUFFIXES for p in out.parent.glob(f"{prefix}*{suffix}")]
+                work = [p for p in out.parent.glob(f"{prefix}*") if p.name.endswith(WORK_SUFFIXES)]
                 for tmp in work:
                     with contextlib.suppress(OSError):
                         if sum(1 for p in tmp.rglob("*") if p.is_file()) >= k:
@@ -649,6 +649,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "faults.md")
     ap.add_argument("--json", type=Path, default=ROOT / "reports" / "faults.json")
     ap.add_argument("--keep", type=Path, help="build the scratch repository here and keep it")
+    ap.add_argument("--kills-only", action="store_true",
+                    help="only the reference run and the SIGKILL cases (with --stages: rerun some stages' kills)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     rng = random.Random(args.seed)
@@ -677,27 +679,28 @@ def main(argv: Optional[list[str]] = None) -> int:
                        "not_tried": "(run still in progress: the remaining cases follow)", "seed": args.seed}
             write_report(cases, partial, args.out)  # a report of the cases so far, should the run be stopped
             args.json.write_text(json.dumps({"meta": partial, "cases": [asdict(c) for c in cases]}, indent=2) + "\n")
-        print("two dvc repro at once ...", flush=True)
-        concurrent = QUICK_CONCURRENT if args.quick else CONCURRENT
-        cases.append(concurrent_repro(repo, concurrent, reference, ref_hashes, targets, logs))
         not_tried = ""
-        disk_full = QUICK_DISK_FULL if args.quick else DISK_FULL
-        if can_mount(scratch):
-            mnt = scratch / "tmpfs"
-            for stage, option in disk_full:
-                print(f"disk full in {stage} ...", flush=True)
-                cases.append(disk_full_output(repo, reference, stage, option, mnt, logs))
+        if not args.kills_only:
+            print("two dvc repro at once ...", flush=True)
+            concurrent = QUICK_CONCURRENT if args.quick else CONCURRENT
+            cases.append(concurrent_repro(repo, concurrent, reference, ref_hashes, targets, logs))
+            disk_full = QUICK_DISK_FULL if args.quick else DISK_FULL
+            if can_mount(scratch):
+                mnt = scratch / "tmpfs"
+                for stage, option in disk_full:
+                    print(f"disk full in {stage} ...", flush=True)
+                    cases.append(disk_full_output(repo, reference, stage, option, mnt, logs))
+                if not args.quick:
+                    print("disk full at a checkpoint write ...", flush=True)
+                    cases.append(disk_full_checkpoint(repo, reference, "train@robotcar", mnt, logs))
+            else:
+                not_tried = "disk full (needs root and `mount -t tmpfs`)"
+                cases += [Case("disk full (tmpfs)", s, tried=False) for s, _ in disk_full]
+                if not args.quick:
+                    cases.append(Case("disk full at a checkpoint write (tmpfs)", "train@robotcar", tried=False))
             if not args.quick:
-                print("disk full at a checkpoint write ...", flush=True)
-                cases.append(disk_full_checkpoint(repo, reference, "train@robotcar", mnt, logs))
-        else:
-            not_tried = "disk full (needs root and `mount -t tmpfs`)"
-            cases += [Case("disk full (tmpfs)", s, tried=False) for s, _ in disk_full]
-            if not args.quick:
-                cases.append(Case("disk full at a checkpoint write (tmpfs)", "train@robotcar", tried=False))
-        if not args.quick:
-            print("bad input (pytest) ...", flush=True)
-            cases += bad_input_cases(logs)
+                print("bad input (pytest) ...", flush=True)
+                cases += bad_input_cases(logs)
     finally:
         if not args.keep:
             shutil.rmtree(scratch, ignore_errors=True)
