@@ -108,8 +108,9 @@ def main() -> None:
         print("after: extraction on the index ...", flush=True)
         after = measure(repo, "after (index deps)")
         text = (repo / "dvc.yaml").read_text()
-        for new, old in BEFORE_DEPS.items():
-            text = text.replace(f"      - {new}\n", f"      - {old}\n", 1)
+        for new, old in BEFORE_DEPS.items():  # in the extraction stage's deps (the index stage lists it as its out)
+            stage = text.index(f"  extract_{Path(new).name.split('.')[0]}:\n")
+            text = text[:stage] + text[stage:].replace(f"      - {new}\n", f"      - {old}\n", 1)
         (repo / "dvc.yaml").write_text(text)
         print("before: extraction on the raw root ...", flush=True)
         before = measure(repo, "before (raw root deps)")

@@ -118,3 +118,14 @@ def test_step_correlation_tells_a_speedometer_from_a_constant_step():
     backwards = torch.stack([_pose(0, (0, 0, -s)) for s in (1.1, 0.9, 0.7, 0.5)])
     assert step_correlation(backwards, gt) == pytest.approx(-1.0)
     assert step_correlation(gt[:2], gt[:2]) is None
+
+
+def test_test_frames_without_a_pose_are_left_out_of_the_chains():
+    """ADDS's released test frames carry no pose (T_world_cam null): they cannot be scored."""
+    eye = list(np.eye(4).reshape(16))
+    rows = [("run", "day-clear", "test", 1_000_000 + t * 62_500, eye) for t in range(4)]
+    rows += [("run", "day-clear", "test", 30_525 + k, None) for k in range(3)]
+    df = pd.DataFrame(rows, columns=["sequence", "condition", "split", "timestamp_us", "T_world_cam"])
+    chains = chains_of(df)
+    assert [len(c) for c in chains["day-clear"]] == [4]
+    assert all(df.iloc[c]["T_world_cam"].notna().all() for c in chains["day-clear"])

@@ -80,7 +80,9 @@ def load_pose_model(path: str | Path) -> Optional[tuple[PoseNet, list[int]]]:
 
 def pose_test_chains(frames: pd.DataFrame) -> dict[str, list[list[int]]]:
     """Condition -> chains of row positions of consecutive test frames (module docstring)."""
-    test = frames[(frames["split"] == "test") & frames["T_world_cam"].notna()]  # ADDS's release has no poses
+    test = frames[frames["split"] == "test"]
+    if "T_world_cam" in test.columns:  # frames without a pose (ADDS's released test set) cannot be scored
+        test = test[test["T_world_cam"].notna()]
     out: dict[str, list[list[int]]] = {}
     for (_, condition), group in test.groupby(["sequence", "condition"], sort=True):
         group = group.sort_values("timestamp_us")
