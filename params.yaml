@@ -213,6 +213,7 @@ loss:
   velocity_weight: 0.0                # weak velocity supervision (the paper's "v" rows); 0 = off
   velocity_start_step: 0              # the velocity term joins the loss at this step (from scratch, a term on at
                                       # step 0 fixes |t| before the direction forms: bench_selfsup.md uses 150)
+  velocity_ramp_steps: 0              # weight 0 -> velocity_weight linearly over this many steps from the start
   ssim_alpha: 0.85
   automask: true
   min_reprojection: true

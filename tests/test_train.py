@@ -17,6 +17,7 @@ import pytest
 import torch
 
 from pipeline.config import AugmentConfig, LossConfig, ModelConfig, load_params
+from pipeline.config.schema import ConfigError
 from pipeline.train.augment import colour_jitter, draw_augmentation, flip_pose, hsv_to_rgb, rgb_to_hsv
 from pipeline.train.sampler import epoch_batches
 from tests.conftest import PARAMS, REPO, TINY_TRAIN
@@ -179,6 +180,23 @@ def test_velocity_term_joins_the_loss_at_its_start_step(tiny_robotcar):
     assert before["velocity"] == pytest.approx(at["velocity"]) and at["velocity"] > 0  # logged either way
     assert before["total"] == pytest.approx(without["total"], rel=1e-6)
     assert at["total"] == pytest.approx(without["total"] + 0.5 * at["velocity"], rel=1e-6)
+    ramped = LossConfig(velocity_weight=0.4, velocity_start_step=5, velocity_ramp_steps=4)
+    half = total(ramped, 6)  # the second ramp step: weight 0.4 * 2 / 4
+    assert half["velocity_weight"] == pytest.approx(0.2)
+    assert half["total"] == pytest.approx(without["total"] + 0.2 * half["velocity"], rel=1e-6)
+
+
+def test_velocity_weight_ramps_linearly_from_its_start_step():
+    cfg = LossConfig(velocity_weight=0.2, velocity_start_step=150, velocity_ramp_steps=250)
+    assert [cfg.velocity_weight_at(s) for s in (0, 149)] == [0.0, 0.0]
+    assert cfg.velocity_weight_at(150) == pytest.approx(0.2 / 250)
+    assert cfg.velocity_weight_at(274) == pytest.approx(0.1)
+    assert cfg.velocity_weight_at(399) == pytest.approx(0.2)
+    assert cfg.velocity_weight_at(10_000) == pytest.approx(0.2)
+    step_on = LossConfig(velocity_weight=0.2, velocity_start_step=150)
+    assert (step_on.velocity_weight_at(149), step_on.velocity_weight_at(150)) == (0.0, 0.2)
+    with pytest.raises(ConfigError, match="velocity_ramp_steps"):
+        LossConfig(velocity_ramp_steps=-1)
 
 
 def test_velocity_term_pulls_the_learned_translation_towards_the_ego_motion(tiny_robotcar):

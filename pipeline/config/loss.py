@@ -15,6 +15,9 @@ class LossConfig:
     smoothness_weight: NonNegative = 0.001  # lambda_smooth, divided by 2^s per scale as in Monodepth2
     velocity_weight: NonNegative = 0.0  # weak velocity supervision (the paper's "v" rows); 0 = off
     velocity_start_step: NonNegativeInt = 0  # the velocity term joins the loss at this step (0: from the start)
+    # Over this many steps from velocity_start_step the term's weight grows linearly from 0 to velocity_weight
+    # (0: the full weight at once). A strong term switched on at once fixes |t| before the direction forms.
+    velocity_ramp_steps: NonNegativeInt = 0
     ssim_alpha: Probability = 0.85  # alpha of pe (Eq. 2)
     automask: bool = True  # Monodepth2 auto-masking of static pixels
     min_reprojection: bool = True  # per-pixel minimum over sources (Eq. 1); false: average
@@ -32,11 +35,21 @@ class LossConfig:
         for name in ("photometric_weight", "sd_weight", "smoothness_weight", "velocity_weight"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"loss.{name} must be >= 0, got {getattr(self, name)}")
-        if self.velocity_start_step < 0:
-            raise ConfigError(f"loss.velocity_start_step must be >= 0, got {self.velocity_start_step}")
+        for name in ("velocity_start_step", "velocity_ramp_steps"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"loss.{name} must be >= 0, got {getattr(self, name)}")
         if self.sd_teacher not in ("self", "ema"):
             raise ConfigError(f"loss.sd_teacher must be 'self' or 'ema', got {self.sd_teacher!r}")
         if not 0 <= self.sd_teacher_decay < 1:
             raise ConfigError(f"loss.sd_teacher_decay must be in [0, 1), got {self.sd_teacher_decay}")
         if not 0 <= self.ssim_alpha <= 1:
             raise ConfigError(f"loss.ssim_alpha must be in [0, 1], got {self.ssim_alpha}")
+
+    def velocity_weight_at(self, step: int) -> float:
+        """The velocity term's weight at ``step`` (steps taken before this one): 0 before
+        ``velocity_start_step``, then a linear ramp over ``velocity_ramp_steps`` up to ``velocity_weight``."""
+        if step < self.velocity_start_step:
+            return 0.0
+        if self.velocity_ramp_steps == 0:
+            return self.velocity_weight
+        return self.velocity_weight * min(1.0, (step - self.velocity_start_step + 1) / self.velocity_ramp_steps)

@@ -15,7 +15,8 @@
 - Eq. 14: ``L = 1/S sum_s (lp L_p^s + lsd L_sd^s + lsmooth L_smooth^s)``, plus the weak velocity term
   ``lv |‖t‖ - v dt|`` once per step when ``loss.velocity_weight > 0`` and the pose is learned, from step
   ``loss.velocity_start_step`` on (before it the term is logged but not added: issue 11 found that a
-  term on from step 0 grows ``|t|`` along the untrained net's direction, which then stays ~40° off).
+  term on from step 0 grows ``|t|`` along the untrained net's direction, which then stays ~40° off), its
+  weight ramped up linearly over ``loss.velocity_ramp_steps``.
 """
 
 from __future__ import annotations
@@ -85,7 +86,7 @@ def training_losses(
 ) -> StepOutput:
     """The total loss of one batch (already on the device). ``easy_net``: the module to run the easy
     branch with (the unwrapped net under DDP); defaults to ``depth_net``. ``step``: the number of steps taken
-    before this one (schedules ``loss.velocity_start_step``)."""
+    before this one (schedules the velocity term: ``LossConfig.velocity_weight_at``)."""
     easy = batch["easy"]
     target, height, width = easy[:, 0], easy.shape[-2], easy.shape[-1]
     translated = batch["translated"]
@@ -132,9 +133,11 @@ def training_losses(
     if loss_cfg.velocity_weight > 0 and translations:
         targets = batch["translation_m"]
         vel = sum(velocity_loss(t, targets[:, i]) for i, t in enumerate(translations)) / len(translations)
-        if step >= loss_cfg.velocity_start_step:
-            total = total + loss_cfg.velocity_weight * vel
+        weight = loss_cfg.velocity_weight_at(step)
+        if weight > 0:
+            total = total + weight * vel
         logs["velocity"] = float(vel.detach())
+        logs["velocity_weight"] = weight
         logs["translation_m"] = float(torch.stack([t.norm(dim=1) for t in translations]).mean().detach())
     logs["total"] = float(total.detach())
     return StepOutput(total, logs, disps[0].detach())
