@@ -170,7 +170,7 @@ stages:
   gan_train:
     # One CycleGAN per entry of translation.targets (RobotCar: night; nuScenes: night, rain). Depends only
     # on the frames and translation.* params, never on model/loss/train params, so a depth ablation can
-    # never retrain it; on real data run it once and `dvc freeze gan_train@<key>`.
+    # never retrain it; to keep a trained GAN (real data, another setting), set translation.reuse.<key>.
     foreach: ${translation.targets}
     do:
       desc: CycleGAN day-clear -> ${item.target} on ${item.dataset} (issue 4, paper Eq. 3).

@@ -20,8 +20,8 @@ import os
 from pathlib import Path
 from typing import Iterable, Mapping
 
-#: bytes read at a time when hashing a small file
-CHUNK = 1 << 20
+from pipeline.utils.hashing import sha256_file
+
 #: RobotCar files hashed by content, per run folder (formats.md A2, A3, A6)
 ROBOTCAR_RUN_FILES = ("stereo.timestamps", "lms_front.timestamps", "vo/vo.csv", "gps/ins.csv")
 #: RobotCar blob folders, per run (names and sizes only)
@@ -30,14 +30,6 @@ ROBOTCAR_RUN_BLOBS = ("stereo/left", "lms_front")
 ROBOTCAR_ROOT_FOLDERS = ("models", "extrinsics")
 #: nuScenes blob folders read by the extraction (CAM_FRONT keyframes and sweeps, LIDAR_TOP keyframes; maps)
 NUSCENES_BLOBS = ("samples/CAM_FRONT", "sweeps/CAM_FRONT", "samples/LIDAR_TOP", "maps")
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(CHUNK), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _walk(folder: Path) -> Iterable[tuple[str, int]]:

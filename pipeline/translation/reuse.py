@@ -14,27 +14,23 @@ replacing the folder, run ``dvc repro --force gan_train@<key>``.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from pathlib import Path
 
 from pipeline.models.checkpoint import load_checkpoint
+from pipeline.translation.train import TRAIN_FILE
 from pipeline.utils.atomic import atomic_directory
+from pipeline.utils.hashing import sha256_file
 
 #: the files a reused GAN must have (translation uses G_A; test-time translation G_B)
 REQUIRED = ("latest_net_G_A.pth", "latest_net_G_B.pth")
 #: files copied when present (the discriminators are not needed to translate)
 OPTIONAL = ("latest_net_D_A.pth", "latest_net_D_B.pth")
-TRAIN_FILE = "train.json"
 
 
 class ReuseError(ValueError):
     """A reuse folder that does not hold a trained GAN."""
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def reuse_trained(src: str | Path, out: str | Path, meta: dict) -> dict:
@@ -59,7 +55,7 @@ def reuse_trained(src: str | Path, out: str | Path, meta: dict) -> dict:
             raise ReuseError(f"{src}: expected a {meta.get('dataset')} day -> {meta.get('target')} GAN for "
                              f"{meta.get('key')}, got one trained for {trained_for[0]} -> {trained_for[1]}")
     names = [n for n in REQUIRED + OPTIONAL if (src / n).is_file()]
-    record = meta | {"source": "reuse", "reused_from": str(src), "sha256": {n: _sha256(src / n) for n in names},
+    record = meta | {"source": "reuse", "reused_from": str(src), "sha256": {n: sha256_file(src / n) for n in names},
                      "reused_train_record": original}
     with atomic_directory(out) as tmp:
         for name in names:

@@ -23,7 +23,6 @@ the translate stage. Sizes that are not multiples of 4 are reflect-padded and cr
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -41,18 +40,11 @@ from pipeline.data.samples import frames_to_translate
 from pipeline.models.cyclegan import SIZE_MULTIPLE, load_generator
 from pipeline.translation.images import IMAGE_SUFFIXES, encode_rgb, pad_to_multiple, to_tensor, to_uint8
 from pipeline.utils.atomic import atomic_directory, atomic_write_text
+from pipeline.utils.hashing import sha256_file
 
 RECORD_FILE = "translated.json"
 #: files listed by name in the error for missing precomputed images
 SHOW_MISSING = 5
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @torch.inference_mode()

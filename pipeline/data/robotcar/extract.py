@@ -33,7 +33,6 @@ that was not downloaded, formats.md A2) are skipped and counted.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import time
@@ -60,6 +59,7 @@ from pipeline.data.robotcar.intrinsics import (
     processed_intrinsics,
 )
 from pipeline.utils.atomic import atomic_directory, atomic_write_text
+from pipeline.utils.hashing import sha256_file
 from pipeline.utils.workers import map_unordered
 
 DATASET = "robotcar"
@@ -458,7 +458,7 @@ def _test_frames(run: RunInputs, cfg: RobotCarExtractConfig) -> tuple[list[split
             )
         map_path = Path(cfg.adds_mapping[run.name])
         mapping = splits.read_adds_mapping(map_path)
-        external[str(map_path)] = _sha256(map_path)
+        external[str(map_path)] = sha256_file(map_path)
         names = splits.read_adds_test_list(list_path)
         unmapped = [idx for idx in names if idx not in mapping]
         if unmapped and cfg.adds_unmapped == "error":
@@ -466,7 +466,7 @@ def _test_frames(run: RunInputs, cfg: RobotCarExtractConfig) -> tuple[list[split
         wanted = [(mapping[idx], idx) for idx in names if idx in mapping]
         if unmapped:
             external["unmapped"] = unmapped_summary(names, unmapped)  # popped by plan_run
-    external[str(list_path)] = _sha256(list_path)
+    external[str(list_path)] = sha256_file(list_path)
     frames = []
     for t, adds_index in wanted:
         if t not in index_of:
@@ -503,10 +503,6 @@ def unmapped_message(map_path: Path, list_path: Path, names: list[str], unmapped
             f"{ADDS_MAPPED_PREFIX} look like frames of other traversals (an assumption, docs/real_data.md): score "
             "ADDS's released test images instead (extract.robotcar.adds_release) or set "
             f"extract.robotcar.adds_unmapped=skip to score the {info['listed'] - info['unmapped']} mapped frames")
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def plan_run(run: RunInputs, cfg: RobotCarExtractConfig, excluded: frozenset[int] = frozenset()) -> RunPlan:
