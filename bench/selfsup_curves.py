@@ -5,7 +5,8 @@
 RUN_OUT_DIR is a `promptmono train --out` folder (it holds dvclive/plots/metrics/{pose,depth,automask,loss}).
 One panel per diagnostic: |t| predicted / true, translation direction cosine, rotation error, median depth,
 the share of pixels the auto-mask keeps, the photometric loss and L_sd at scale 0, the shares of scale-0
-pixels whose sigmoid is saturated at either bound, and the velocity term. Also writes the last value
+pixels whose sigmoid is saturated at either bound, the velocity term and its weight, and the translation
+error on the training batches. Also writes the last value
 of every curve as JSON beside the PNG.
 """
 
@@ -22,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 PANELS = (
+    ("pose/translation_error_pct", "translation error, % of the step (training batches)", "linear"),
     ("pose/translation_ratio", "|t| predicted / true", "log"),
     ("pose/translation_cosine", "translation direction cosine", "linear"),
     ("pose/rotation_error_deg", "rotation error (deg)", "linear"),
@@ -32,6 +34,7 @@ PANELS = (
     ("depth/saturated_far", "share of scale-0 pixels saturated far", "linear"),
     ("depth/saturated_near", "share of scale-0 pixels saturated near", "linear"),
     ("loss/velocity", "velocity term (absent: off)", "log"),
+    ("loss/velocity_weight", "velocity weight in the loss (absent: not logged)", "linear"),
 )
 
 
@@ -49,7 +52,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     runs = [(r.split("=", 1)[0], Path(r.split("=", 1)[1])) for r in args.runs]
-    fig, axes = plt.subplots(2, 5, figsize=(24, 7.5))
+    fig, axes = plt.subplots(2, 6, figsize=(28, 7.5))
     last: dict[str, dict[str, float]] = {}
     for ax, (key, title, scale) in zip(axes.ravel(), PANELS):
         for i, (label, run) in enumerate(runs):
