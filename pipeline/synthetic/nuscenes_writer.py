@@ -14,7 +14,8 @@ import numpy as np
 
 from pipeline.config import SynthConfig, SynthProfile
 from pipeline.synthetic import nuscenes_format as nf
-from pipeline.synthetic.render import cast_lidar, render_view
+from pipeline.synthetic.lidar import cast_lidar
+from pipeline.synthetic.render import render_view
 from pipeline.synthetic.trajectory import Drive, DriveSpec, drive_spec
 from pipeline.synthetic.world import World, build_world
 from pipeline.utils.hashing import stable_seed
@@ -88,8 +89,9 @@ def plan_nuscenes(cfg: SynthConfig, profile: SynthProfile, seed: int) -> NuScene
     return NuScenesPlan(worlds, tuple(scenes), profile, seed)
 
 
-def render_camera(plan: NuScenesPlan, entry: ScenePlanEntry, t_us: int):
-    """(RGB float (900,1600,3), depth (900,1600)) of the CAM_FRONT frame at ``t_us``."""
+def render_camera(plan: NuScenesPlan, entry: ScenePlanEntry, t_us: int, condition: str | None = None):
+    """(RGB float (900,1600,3), depth (900,1600)) of the CAM_FRONT frame at ``t_us``; ``condition``
+    renders the same frame under another render condition (paired renders); ``None`` = the scene's."""
     world = plan.worlds[entry.world_key]
     tau = (t_us - entry.start_us) / 1e6
     t_global_ego = Drive(world.road, entry.drive).ego_pose(tau)
@@ -100,7 +102,7 @@ def render_camera(plan: NuScenesPlan, entry: ScenePlanEntry, t_us: int):
         t_global_ego @ spec.T_ego_cam,
         nf.IMAGE_WIDTH,
         nf.IMAGE_HEIGHT,
-        spec.condition,
+        condition or spec.condition,
         stable_seed(plan.seed, spec.name, t_us),
         t_global_ego,
         plan.profile.render_scale,

@@ -195,19 +195,20 @@ def trace_camera(
     include_ground: bool = True,
     t_min: np.ndarray | None = None,
     mirrored: bool = False,
+    mirror_z: float = 0.0,
 ) -> tuple[np.ndarray, Hits]:
     """Cast one ray per pixel; returns (ray directions (H,W,3), hits).
 
-    ``mirrored`` traces the scene reflected in the road plane (for wet-road reflections); then only
-    hits beyond ``t_min`` (the road hit) count.
+    ``mirrored`` traces the scene reflected in the horizontal plane ``z = mirror_z`` (for wet-road
+    reflections); then only hits beyond ``t_min`` (the road hit) count.
     """
     origin = t_world_cam[:3, 3].astype(np.float64)
     dirs = camera_rays(k, t_world_cam, width, height)
     hits = _new_hits((height, width))
     if include_ground:
         intersect_ground(scene, origin, dirs, hits)
-    boxes = scene.boxes.mirrored() if mirrored else scene.boxes
-    spheres = scene.spheres.mirrored() if mirrored else scene.spheres
+    boxes = scene.boxes.mirrored(mirror_z) if mirrored else scene.boxes
+    spheres = scene.spheres.mirrored(mirror_z) if mirrored else scene.spheres
     t_cam_world = np.linalg.inv(t_world_cam)
     if len(boxes):
         corners = _box_corners(boxes)

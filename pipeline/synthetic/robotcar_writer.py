@@ -26,7 +26,8 @@ from pipeline.config import SynthConfig, SynthProfile
 from pipeline.data.depth_png import DENSE_DEPTH_PNG_PARAMS, encode_depth_png
 from pipeline.geometry.transforms import se3_from_xyzrpy
 from pipeline.synthetic import robotcar_format as rf
-from pipeline.synthetic.render import cast_lidar_timed, render_view
+from pipeline.synthetic.lidar import cast_lidar_timed
+from pipeline.synthetic.render import render_view
 from pipeline.synthetic.trajectory import Drive, DriveSpec, drive_spec
 from pipeline.synthetic.world import World, build_world
 from pipeline.utils.hashing import stable_seed
@@ -203,8 +204,13 @@ def distortion_maps(profile: SynthProfile) -> rf.InverseDistortionMaps:
     return rf.inverse_distortion_maps(*lens, margin=rf.required_margin(*lens) + 2)
 
 
-def render_frame(plan: RobotCarPlan, run: RunPlan, t_us: int, maps: rf.InverseDistortionMaps):
-    """Render one stereo/left frame: (undistorted RGB float, GT depth, raw GBRG mosaic)."""
+def render_frame(
+    plan: RobotCarPlan, run: RunPlan, t_us: int, maps: rf.InverseDistortionMaps, condition: str | None = None
+):
+    """Render one stereo/left frame: (undistorted RGB float, GT depth, raw GBRG mosaic).
+
+    ``condition`` renders the same frame (geometry, pose, traffic) under another condition than the
+    run's own (paired renders for the realism figures); ``None`` = the run's condition."""
     m = maps.margin
     k = camera_intrinsics()
     k_canvas = k.copy()
@@ -220,7 +226,7 @@ def render_frame(plan: RobotCarPlan, run: RunPlan, t_us: int, maps: rf.InverseDi
         t_world_cam,
         rf.STEREO_WIDTH + 2 * m,
         rf.STEREO_HEIGHT + 2 * m,
-        run.condition,
+        condition or run.condition,
         stable_seed(plan.seed, run.name, t_us),
         t_world_ego,
         plan.profile.render_scale,

@@ -108,10 +108,12 @@ def _facade_albedo(boxes, idx, face, uv, local_z_from_bottom):
     return alb.astype(np.float32), lit.astype(np.float32)
 
 
-def surfaces(scene, points: np.ndarray, hits: Hits, mask: np.ndarray, mirrored: bool = False) -> Surface:
+def surfaces(
+    scene, points: np.ndarray, hits: Hits, mask: np.ndarray, mirrored: bool = False, mirror_z: float = 0.0
+) -> Surface:
     """Attributes of the hit points ``points`` (N,3) selected by ``mask`` from ``hits``.
 
-    With ``mirrored`` the points come from the scene reflected in the road plane; they are mapped back
+    With ``mirrored`` the points come from the scene reflected in the plane ``z = mirror_z``; they are mapped back
     to the real surfaces so that a reflection shows the colour of what it reflects.
     """
     kind = hits.kind[mask]
@@ -119,7 +121,7 @@ def surfaces(scene, points: np.ndarray, hits: Hits, mask: np.ndarray, mirrored: 
     face = hits.face[mask].astype(np.int64)
     p = points.astype(np.float64).copy()
     if mirrored:
-        p[:, 2] *= -1
+        p[:, 2] = 2 * mirror_z - p[:, 2]
         face = np.where(face >= 4, 9 - face, face)  # -z <-> +z
     n = len(p)
     normal = np.zeros((n, 3), np.float32)

@@ -54,10 +54,10 @@ class Boxes:
     def concat(parts: list["Boxes"]) -> "Boxes":
         return Boxes(*(np.concatenate([getattr(p, f) for p in parts]) for f in Boxes.__dataclass_fields__))
 
-    def mirrored(self) -> "Boxes":
-        """The scene reflected in the road plane ``z = 0`` (used for wet-road reflections)."""
+    def mirrored(self, z0: float = 0.0) -> "Boxes":
+        """The scene reflected in the horizontal plane ``z = z0`` (used for wet-road reflections)."""
         c = self.centre.copy()
-        c[:, 2] *= -1
+        c[:, 2] = 2 * z0 - c[:, 2]
         return Boxes(c, self.yaw, self.half, self.material, self.colour, self.params, self.seed, self.emissive)
 
 
@@ -72,9 +72,9 @@ class Spheres:
     def __len__(self) -> int:
         return len(self.radius)
 
-    def mirrored(self) -> "Spheres":
+    def mirrored(self, z0: float = 0.0) -> "Spheres":
         c = self.centre.copy()
-        c[:, 2] *= -1
+        c[:, 2] = 2 * z0 - c[:, 2]
         return Spheres(c, self.radius, self.material, self.colour, self.seed)
 
 
