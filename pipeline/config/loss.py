@@ -30,6 +30,11 @@ class LossConfig:
     # exponential moving average of it with this decay (stable with learned poses, issue 11)
     sd_teacher: Literal["self", "ema"] = "self"
     sd_teacher_decay: Annotated[float, Range(0, 1, high_open=True)] = 0.99
+    # BatchNorm in the easy (teacher) pass: batch = it normalises with the easy batch's own statistics and
+    # leaves every running statistic and counter untouched (no side effect on the evaluated model);
+    # update = it also updates the running statistics, as a plain train-mode forward does (the running
+    # statistics then drift towards day images whenever L_sd is on; kept for that comparison)
+    sd_easy_batchnorm: Literal["batch", "update"] = "batch"
 
     def __post_init__(self) -> None:
         for name in ("photometric_weight", "sd_weight", "smoothness_weight", "velocity_weight"):

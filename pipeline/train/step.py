@@ -2,7 +2,9 @@
 
 - The hard view ``I^h_t`` goes through the depth net with gradients; the easy view ``I^e_t`` through
   the same net without (``torch.no_grad``, §3.2.2: "the easy branch ... does not require gradient
-  computation"), only when L_sd is on and the batch holds a translated sample.
+  computation"), only when L_sd is on and the batch holds a translated sample. By default that pass
+  leaves BatchNorm's running statistics untouched (``loss.sd_easy_batchnorm: batch``): otherwise switching
+  L_sd on would also move the evaluated model's statistics towards the easy (day) batches.
 - Poses ``T_{t->t'}`` come from the easy target and source frames (§3.2.2): the Monodepth2 pose net on
   the jittered easy frames (pairs in time order; the source-before-target transform is inverted), or
   the dataset's poses when ``pose.source: gt``.
@@ -21,6 +23,7 @@
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import torch
@@ -36,6 +39,7 @@ from pipeline.losses import (
     self_distillation_loss,
     velocity_loss,
 )
+from pipeline.train.teacher import batch_statistics_only
 
 #: source slots of a sample: index into the (target, prev, next) stack -> Monodepth2 frame id
 SOURCES = {1: -1, 2: 1}
@@ -94,8 +98,10 @@ def training_losses(
     use_sd = loss_cfg.sd_weight > 0 and bool(translated.any())
     easy_disps = None
     if use_sd:
-        with torch.no_grad():
-            easy_disps = (easy_net or depth_net)(batch["easy_aug"][:, 0])
+        teacher = easy_net or depth_net
+        stats = batch_statistics_only(teacher) if loss_cfg.sd_easy_batchnorm == "batch" else nullcontext(teacher)
+        with torch.no_grad(), stats:
+            easy_disps = teacher(batch["easy_aug"][:, 0])
     poses, translations = source_poses(batch, pose_net, pose_source)
     logs: dict[str, float] = {}
     if pose_source != "gt" and "T_world_cam" in batch:

@@ -20,6 +20,8 @@ it costs one depth-net copy in memory and an update per step.
 from __future__ import annotations
 
 import copy
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import torch
 from torch import nn
@@ -44,3 +46,19 @@ def update_teacher(teacher: nn.Module, student: nn.Module, decay: float) -> None
             t.lerp_(s, 1.0 - decay)
         else:
             t.copy_(s)
+
+
+@contextmanager
+def batch_statistics_only(net: nn.Module) -> Iterator[nn.Module]:
+    """Inside, every BatchNorm of ``net`` in train mode normalises with the batch's own statistics and updates
+    neither its running mean/variance nor its batch counter (``track_running_stats`` off for the pass): a
+    forward pass with no side effect on the module's state. Modules in eval mode keep using their running
+    statistics, as they would anyway."""
+    norms = [m for m in net.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm) and m.track_running_stats]
+    for m in norms:
+        m.track_running_stats = False
+    try:
+        yield net
+    finally:
+        for m in norms:
+            m.track_running_stats = True
