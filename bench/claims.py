@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from pipeline.config.loader import load_params  # noqa: E402
 from pipeline.evaluation.claims import ROLES, ClaimResult, evaluate_claims, paper_claims  # noqa: E402
+from pipeline.evaluation.clusters import cluster_plural, cluster_unit, frame_clusters  # noqa: E402
 from pipeline.evaluation.experiments import dotted_get, per_image_table  # noqa: E402
 from pipeline.models.summary import parameter_summary  # noqa: E402
 
@@ -161,16 +162,12 @@ def cached_file(rev: str, out_path: str, relpath: str) -> Path | None:
     return None
 
 
-def test_clusters(frames: pd.DataFrame, stretch_frames: int) -> dict[str, str]:
-    """Test frame id -> cluster: its scene when a test sequence is a scene (nuScenes: several per
-    condition), else a stretch of ``stretch_frames`` consecutive test frames of its run (RobotCar)."""
-    test = frames[(frames["split"] == "test") & (frames["role"] == "target")].sort_values("timestamp_us")
-    out = {}
-    for (cond, seq), group in test.groupby(["condition", "sequence"]):
-        scenes = test[test["condition"] == cond]["sequence"].nunique() > 1
-        for rank, fid in enumerate(group["frame_id"].astype(str)):
-            out[fid] = f"{seq}" if scenes else f"{seq}/{rank // stretch_frames}"
-    return out
+def mean_depth_label(block: dict, dataset: str) -> str:
+    """Row label of the mean-depth baseline, from how its metrics say it was estimated."""
+    estimate = block.get("estimate")
+    if not estimate:  # metrics of an evaluation before the baseline left whole clusters out
+        return "trivial: leave-one-image-out per-pixel mean GT depth"
+    return f"trivial: mean GT depth of other {cluster_plural(dataset)}, {estimate['cell_px']}-px cells"
 
 
 def interim_frames(rev: str, dataset: str) -> pd.DataFrame | None:
@@ -229,7 +226,7 @@ def parameters(params: dict, base_cfg) -> int:
 
 
 def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg, targets: dict[str, str],
-                    confidence: float, resamples: int, seed: int, stretch_frames: int) -> tuple[list[str], dict]:
+                    confidence: float, resamples: int, seed: int) -> tuple[list[str], dict]:
     spec = DATASETS[dataset]
     cap = f"{spec['cap']}m"
     present = {role: row for role, row in rows.items() if scored_by(row, dataset)}
@@ -246,7 +243,8 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
     frames = interim_frames(first["rev"], dataset)
     ts = test_set(frames)
     out["test_set"] = ts
-    clusters = test_clusters(frames, stretch_frames) if frames is not None else None
+    stretch_m, fallback_frames = cfg.eval.cluster_stretch_m, cfg.eval.cluster_fallback_frames
+    clusters = frame_clusters(frames, stretch_m, fallback_frames) if frames is not None else None
     if clusters:
         out["clusters"] = len(set(clusters.values()))
     if ts:
@@ -293,7 +291,7 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
     for base in ("flat", "mean_depth"):
         b = dotted_get(metrics0, f"baselines.{base}")
         if b:
-            label = {"flat": "trivial: flat map", "mean_depth": "trivial: leave-one-out mean GT depth"}[base]
+            label = "trivial: flat map" if base == "flat" else mean_depth_label(b, dataset)
             lines.append("| " + " | ".join([label, "", *(_ci(b, c, cap, k) for c in conditions
                                                          for k in ("abs_rel", "a1")), "", "", ""]) + " |")
             out.setdefault("baselines", {})[base] = {c: {k: dotted_get(b, f"{c}.{cap}.{k}") for k in ("abs_rel", "a1")}
@@ -305,7 +303,7 @@ def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg,
     challenging = [c for c in conditions if c != spec["day"]]
     results = evaluate_claims(paper_claims(challenging, spec["day"], roles=tuple(tables)), tables, spec["cap"],
                               confidence=confidence, resamples=resamples, seed=seed, clusters=clusters)
-    unit = ("scenes" if dataset == "nuscenes" else f"stretches of {stretch_frames} consecutive test frames")
+    unit = f"{cluster_plural(dataset)} (a cluster: a {cluster_unit(dataset, stretch_m, fallback_frames)})"
     lines += ["", f"### {dataset}: the paper's claims, read from the intervals", "",
               f"Verdict from abs_rel at {cap}: the {100 * confidence:g} % interval of the per-image difference over "
               f"the shared test images (paired; unpaired for day vs night), from a cluster bootstrap over {unit}"
@@ -420,8 +418,6 @@ def main() -> None:
     ap.add_argument("--notes", type=Path, default=ROOT / "reports" / "bench_claims_notes.md",
                     help="hand-written discussion appended to the report when the file exists")
     ap.add_argument("--json", type=Path, default=ROOT / "reports" / "bench_claims.json")
-    ap.add_argument("--stretch-frames", type=int, default=10,
-                    help="RobotCar: consecutive test frames per bootstrap cluster (10 at test_stride 10: ~60 m)")
     ap.add_argument("--targets", action="append", default=[], metavar="[DATASET:]ROLE=TARGETS",
                     help="stage targets a row was queued with (shown in its command line), e.g. "
                          f"'robotcar:md2_day=train@robotcar evaluate@robotcar'; defaults: {DEFAULT_TARGETS}")
@@ -451,7 +447,7 @@ def main() -> None:
     lines, sections = header({n: row for n, row in loaded.items()}), {}
     for dataset in DATASETS:
         part, data = dataset_section(dataset, rows[dataset], base_params, cfg, targets[dataset], confidence,
-                                     resamples, seed, args.stretch_frames)
+                                     resamples, seed)
         lines += part
         sections[dataset] = data
     lines += ["## Cost of GCPA", ""] + cost_claim(sections, cfg) + [""]

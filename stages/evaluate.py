@@ -61,7 +61,8 @@ def evaluate(
     needs Mstar frames; nuscenes_md4all: 0.1 < gt < 80 m). Per-image abs_rel, sq_rel, rmse, rmse_log and
     delta < 1.25^k are averaged per condition (RobotCar day / night; nuScenes day-clear / night / day-rain)
     and cap. `eval.scaling: none` scores metric depth (velocity-supervised models) without the median
-    ratio. Two baselines are scored alongside: a flat depth map and the leave-one-out mean GT depth.
+    ratio. Two baselines are scored alongside: a flat depth map and the mean GT depth, per 10-px cell
+    (`eval.prior_cell_px`), of the test images of the other stretches / scenes (`eval.cluster_stretch_m`).
     Writes the metrics JSON (e.g. `night.60m.abs_rel`, `baselines.flat...`), a markdown report laid out
     like the paper's tables with the published numbers beside ours, a qualitative figure and a
     per-distance abs_rel CSV. With `eval.test_time_translation: true` the night (and rain) test images are

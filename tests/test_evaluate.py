@@ -14,10 +14,12 @@ from typer.testing import CliRunner
 
 from pipeline.config import ModelConfig, RobotCarExtractConfig, to_dict
 from pipeline.config.evaluation import EvalConfig
+from pipeline.data.depth_prior import leave_one_cluster_out
+from pipeline.evaluation import clusters as evaluation_clusters
 from pipeline.evaluation.evaluate import MeanDepthPrior, evaluate_predictions, run_evaluation, sample_indices
 from pipeline.evaluation.inference import load_depth_model, predict_depth
-from pipeline.evaluation.metrics import METRIC_NAMES
-from pipeline.evaluation.protocols import ProtocolError
+from pipeline.evaluation.metrics import METRIC_NAMES, mean_metrics, scored
+from pipeline.evaluation.protocols import ProtocolError, get_protocol, select_pixels
 from pipeline.evaluation.testset import load_gt, read_test_set
 from pipeline.models.depth_net import DepthNet
 from stages.evaluate import evaluate
@@ -64,7 +66,10 @@ def test_cli_writes_nested_metrics_report_figure_and_csvs(frames, model_file, tm
            "qualitative": tmp_path / "reports" / "q.png", "bins-csv": tmp_path / "reports" / "bins.csv",
            "per-image": tmp_path / "reports" / "per_image.csv"}
     args = ["evaluate", "--dataset", "robotcar", "--frames", str(frames), "--model", str(model_file),
-            "--device", "cpu", "--params", str(PARAMS), "--set", "eval.batch_size=4"]
+            "--device", "cpu", "--params", str(PARAMS), "--set", "eval.batch_size=4",
+            # the tiny world's test frames are 0.37 m apart: 0.1 m stretches make each frame a cluster, so the
+            # mean-depth baseline has other clusters to average (the default 100 m: test_the_mean_depth_...)
+            "--set", "eval.cluster_stretch_m=0.1"]
     for flag, path in out.items():
         args += [f"--{flag}", str(path)]
     result = CliRunner().invoke(_app(), args)
@@ -87,7 +92,12 @@ def test_cli_writes_nested_metrics_report_figure_and_csvs(frames, model_file, tm
     assert doc["model"]["kind"] == "promptmono" and doc["model"]["prompt_module"] == "gcpa"
     assert doc["model"]["steps"] == 0 and doc["model"]["size"] == list(SIZE)
     assert doc["protocol"] == "robotcar_adds" and doc["scaling"] == "median"
+    estimate = doc["baselines"]["mean_depth"]["estimate"]
+    assert estimate["cell_px"] == 10 and estimate["clusters"] == {"day": 3, "night": 3}
+    assert estimate["cluster_unit"].startswith("stretch of 0.1 m of a run")
     report = out["report"].read_text()
+    assert "mean GT depth of other stretches, 10-px cells (median-scaled)" in report
+    assert "clusters per condition: Day 3, Night 3" in report
     assert "paper (real RobotCar)" in report and "ours (this run," in report and "## Night" in report
     assert out["qualitative"].read_bytes().startswith(PNG_SIGNATURE)
     bins = pd.read_csv(out["bins-csv"])
@@ -117,11 +127,17 @@ def test_cli_reports_a_bad_model_in_one_line(frames, tmp_path):
     assert not (tmp_path / "m.json").exists()
 
 
+def _clusters(frames: Path, cfg: EvalConfig | None = None) -> dict[str, str]:
+    cfg = cfg or EvalConfig()
+    return evaluation_clusters.read_frame_clusters(frames, cfg.cluster_stretch_m, cfg.cluster_fallback_frames)
+
+
 def test_the_gt_as_prediction_is_perfect(frames):
     test_set = read_test_set(frames, "robotcar")
     oracle = {f.frame_id: load_gt(f, test_set) for f in test_set.frames}
     for scaling in ("median", "none"):
-        result = evaluate_predictions(test_set, oracle.items(), EvalConfig(scaling=scaling), "robotcar_adds")
+        result = evaluate_predictions(test_set, oracle.items(), EvalConfig(scaling=scaling), "robotcar_adds",
+                                      clusters=_clusters(frames))
         for condition in CONDITIONS:
             for cap in CAPS:
                 assert result.metrics[condition][cap]["abs_rel"] == 0.0
@@ -136,27 +152,123 @@ def test_the_gt_as_prediction_is_perfect(frames):
 def test_predictions_must_cover_every_frame_once(frames):
     test_set = read_test_set(frames, "robotcar")
     oracle = [(f.frame_id, load_gt(f, test_set)) for f in test_set.frames]
+    clusters = _clusters(frames)
     with pytest.raises(ValueError, match="no prediction"):
-        evaluate_predictions(test_set, oracle[1:], EvalConfig(), "robotcar_adds")
+        evaluate_predictions(test_set, oracle[1:], EvalConfig(), "robotcar_adds", clusters=clusters)
     with pytest.raises(ValueError, match="two predictions"):
-        evaluate_predictions(test_set, oracle + oracle[:1], EvalConfig(), "robotcar_adds")
+        evaluate_predictions(test_set, oracle + oracle[:1], EvalConfig(), "robotcar_adds", clusters=clusters)
     with pytest.raises(ValueError, match="GT resolution"):
-        evaluate_predictions(test_set, [(i, d[:10]) for i, d in oracle], EvalConfig(), "robotcar_adds")
+        evaluate_predictions(test_set, [(i, d[:10]) for i, d in oracle], EvalConfig(), "robotcar_adds",
+                             clusters=clusters)
     with pytest.raises(ProtocolError, match="Mstar"):  # frames of setting M under the RNW/STEPS protocol
-        evaluate_predictions(test_set, oracle, EvalConfig(), "robotcar_rnw")
+        evaluate_predictions(test_set, oracle, EvalConfig(), "robotcar_rnw", clusters=clusters)
+    with pytest.raises(ValueError, match="clusters"):  # the mean-depth baseline cannot guess them
+        evaluate_predictions(test_set, oracle, EvalConfig(), "robotcar_adds")
+    with pytest.raises(ValueError, match="no cluster label"):
+        evaluate_predictions(test_set, oracle, EvalConfig(), "robotcar_adds", clusters={oracle[0][0]: "a"})
 
 
-def test_mean_depth_prior_leaves_the_image_out():
+def test_mean_depth_prior_leaves_the_cluster_out():
     a = np.array([[2.0, 0.0, 6.0]])
     b = np.array([[4.0, 0.0, 0.0]])
     c = np.array([[6.0, 3.0, 0.0]])
-    prior = MeanDepthPrior((1, 3), ["night"])
-    for gt in (a, b, c):
-        prior.add("night", gt)
-    # pixel 0: mean of b, c = 5; pixel 1: only c has GT = 3; pixel 2: no other image -> pooled mean (4+6+3)/3
-    assert prior.leave_one_out("night", a).ravel().tolist() == pytest.approx([5.0, 3.0, 13 / 3])
-    # for c: pixel 0 = mean(2, 4); pixel 1 none other -> pooled (2+6+4)/3 = 4; pixel 2 only a: 6
-    assert prior.leave_one_out("night", c).ravel().tolist() == pytest.approx([3.0, 4.0, 6.0])
+    prior = MeanDepthPrior((1, 3), ["night", "day"], cell_px=1)
+    for cluster, gt in (("s0", a), ("s0", b), ("s1", c)):
+        prior.add("night", cluster, gt)
+    prior.add("day", "s2", np.full((1, 3), 50.0))  # another condition never enters night's prior
+    # a and b (s0): c only; pixel 2 has no point of c, nor its 2-px block -> the 4-px block: c's pooled (6+3)/2
+    assert prior.leave_out("night", "s0").ravel().tolist() == pytest.approx([6.0, 3.0, 4.5])
+    # c (s1): a and b; pixel 0 = mean(2, 4); pixel 1 none -> its 2-px block (pixels 0-1): mean(2, 4); pixel 2: 6
+    assert prior.leave_out("night", "s1").ravel().tolist() == pytest.approx([3.0, 3.0, 6.0])
+    assert prior.clusters() == {"night": 2, "day": 1}
+    assert prior.leave_out("day", "s2") is None  # one cluster: nothing else to average
+    # 2-px cells: c from a and b: cell 0 (pixels 0-1) = mean(2, 4), cell 1 (pixel 2) = 6
+    cells = MeanDepthPrior((1, 3), ["night"], cell_px=2)
+    for cluster, gt in (("s0", a), ("s0", b), ("s1", c)):
+        cells.add("night", cluster, gt)
+    assert cells.leave_out("night", "s1").ravel().tolist() == pytest.approx([3.0, 3.0, 6.0])
+    assert cells.leave_out("night", "s0").ravel().tolist() == pytest.approx([4.5, 4.5, 4.5])
+
+
+def test_the_mean_depth_baseline_is_the_median_scaled_leave_one_cluster_out_prior(frames):
+    """Through evaluate_predictions: each image's mean-depth row equals the metrics of the prior of the other
+    clusters (depth_prior.leave_one_cluster_out), median-scaled, computed here; the estimate is recorded."""
+    test_set = read_test_set(frames, "robotcar")
+    cfg = EvalConfig(cluster_stretch_m=1e-6, prior_cell_px=4, bootstrap_resamples=10)  # a frame per stretch
+    clusters = _clusters(frames, cfg)
+    oracle = {f.frame_id: load_gt(f, test_set) for f in test_set.frames}
+    result = evaluate_predictions(test_set, oracle.items(), cfg, "robotcar_adds", clusters=clusters)
+    block = result.baselines["mean_depth"]
+    protocol = get_protocol("robotcar_adds", "robotcar")
+    for condition in CONDITIONS:
+        frames_of = test_set.of(condition)
+        assert len({clusters[f.frame_id] for f in frames_of}) == len(frames_of) == 3
+        gts = [oracle[f.frame_id] for f in frames_of]
+        priors = leave_one_cluster_out(gts, [clusters[f.frame_id] for f in frames_of], 4)
+        for cap in CAPS:
+            rows = [scored(select_pixels(g, p, protocol, float(cap[:-1]), "median")) for g, p in zip(gts, priors)]
+            assert block[condition][cap]["abs_rel"] == pytest.approx(mean_metrics(rows)["abs_rel"], rel=1e-9)
+            assert block[condition]["counts"][cap]["images"] == 3
+    assert block["estimate"]["cell_px"] == 4 and block["estimate"]["clusters"] == {"day": 3, "night": 3}
+    assert block["estimate"]["cluster_unit"].startswith("stretch of 1e-06 m of a run")
+    # default 100 m stretches: the tiny world's 3 test frames of a condition lie in one stretch, so no other
+    # cluster is left to average and the baseline scores no image there
+    one = evaluate_predictions(test_set, oracle.items(), EvalConfig(bootstrap_resamples=10), "robotcar_adds",
+                               clusters=_clusters(frames))
+    estimate = one.baselines["mean_depth"]["estimate"]
+    for condition, n in estimate["clusters"].items():
+        if n == 1:
+            assert one.baselines["mean_depth"][condition]["60m"]["abs_rel"] is None
+            assert one.baselines["mean_depth"][condition]["counts"]["60m"]["images"] == 0
+
+
+def _frames_table(rows: list[tuple]) -> pd.DataFrame:
+    """A frames table of (dataset, sequence, frame_id, timestamp_s, x_m or None, split, role) rows."""
+    def pose(x):
+        return None if x is None else [1.0, 0, 0, x, 0, 1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0]
+
+    return pd.DataFrame([{"dataset": d, "sequence": s, "condition": "day-clear", "frame_id": f,
+                          "timestamp_us": int(t * 1e6), "T_world_cam": pose(x), "split": sp, "role": r}
+                         for d, s, f, t, x, sp, r in rows])
+
+
+def test_stretches_cut_a_run_by_travelled_distance_time_gaps_and_missing_poses():
+    stretch = evaluation_clusters.stretch_indices
+    t = [float(i) for i in range(9)]
+    steps_30m = [np.array([30.0 * i, 0.0, 0.0]) for i in range(9)]
+    # 0..90 m travelled < 100 m: one stretch; 120 m starts the next, whose 4th frame is 90 m on, ...
+    assert stretch(t, steps_30m, 100.0, 10) == [0, 0, 0, 0, 1, 1, 1, 1, 2]
+    # a car standing still for 8 frames stays in one stretch
+    assert stretch(t, [np.zeros(3)] * 9, 100.0, 10) == [0] * 9
+    # back and forth: travelled distance counts, not the displacement (10 m steps to and fro: 100 m at frame 10)
+    zigzag = [np.array([10.0 * (i % 2), 0.0, 0.0]) for i in range(12)]
+    assert stretch([float(i) for i in range(12)], zigzag, 100.0, 10) == [0] * 10 + [1, 1]
+    # a time step over STRETCH_GAP_S starts a stretch; so does a switch to frames without a pose, which form
+    # stretches of fallback_frames frames
+    gap = [0.0, 1.0, 1.0 + evaluation_clusters.STRETCH_GAP_S + 1, 100.0]
+    assert stretch([x * 1e6 for x in gap], [np.zeros(3)] * 4, 100.0, 10) == [0, 0, 1, 1]
+    poses = [np.zeros(3), np.zeros(3), None, None, None, None, None, np.zeros(3)]
+    assert stretch([x * 1e6 for x in range(8)], poses, 100.0, 2) == [0, 0, 1, 1, 2, 2, 3, 4]
+
+
+def test_frame_clusters_label_test_targets_by_scene_or_stretch_of_their_run():
+    robotcar = _frames_table([
+        ("robotcar", "run-b", "b2", 2.0, 250.0, "test", "target"),
+        ("robotcar", "run-b", "b0", 0.0, 0.0, "test", "target"),
+        ("robotcar", "run-b", "b1", 1.0, 50.0, "test", "target"),
+        ("robotcar", "run-b", "bn", 1.5, 60.0, "test", "neighbour"),
+        ("robotcar", "run-b", "bt", 3.0, 300.0, "train", "target"),
+        ("robotcar", "run-a", "a0", 5.0, None, "test", "target"),
+        ("robotcar", "run-a", "a1", 6.0, None, "test", "target"),
+    ])
+    assert evaluation_clusters.frame_clusters(robotcar, 100.0, 1) == {
+        "b0": "run-b/0", "b1": "run-b/0", "b2": "run-b/1", "a0": "run-a/0", "a1": "run-a/1"}
+    nuscenes = _frames_table([("nuscenes", "scene-1", "t0", 0.0, 0.0, "test", "target"),
+                              ("nuscenes", "scene-1", "t1", 9.0, 500.0, "test", "target"),
+                              ("nuscenes", "scene-2", "t2", 0.0, 0.0, "test", "target")])
+    assert evaluation_clusters.frame_clusters(nuscenes, 100.0, 10) == {"t0": "scene-1", "t1": "scene-1",
+                                                                       "t2": "scene-2"}
+    assert evaluation_clusters.cluster_unit("nuscenes", 100.0, 10) == "scene"
 
 
 def test_sample_indices_are_evenly_spaced():
@@ -308,8 +420,11 @@ def test_an_oracle_times_a_constant_scores_zero_scaled_and_its_error_unscaled(fr
     gives 0 there; unscaled, only c * cap <= 80 m keeps the clamp out of the |1 - c| answer."""
     test_set = read_test_set(frames, "robotcar")
     scaled_oracle = {f.frame_id: c * load_gt(f, test_set) for f in test_set.frames}
-    median = evaluate_predictions(test_set, scaled_oracle.items(), EvalConfig(scaling="median"), "robotcar_adds")
-    none = evaluate_predictions(test_set, scaled_oracle.items(), EvalConfig(scaling="none"), "robotcar_adds")
+    clusters = _clusters(frames)
+    median = evaluate_predictions(test_set, scaled_oracle.items(), EvalConfig(scaling="median"), "robotcar_adds",
+                                  clusters=clusters)
+    none = evaluate_predictions(test_set, scaled_oracle.items(), EvalConfig(scaling="none"), "robotcar_adds",
+                                clusters=clusters)
     for condition in CONDITIONS:
         for cap in CAPS:
             assert median.metrics[condition][cap]["abs_rel"] == pytest.approx(0.0, abs=1e-12)

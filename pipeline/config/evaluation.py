@@ -39,7 +39,14 @@ class EvalConfig:
     bins_m: tuple[NonNegative, ...] = field(default_factory=_default_bins)  # distance bin edges of the abs_rel curve
     # (input, prediction, GT) rows per condition in the figure
     qualitative_per_condition: Annotated[int, Range(0, 64)] = 2
-    mean_depth_baseline: bool = True  # also score the leave-one-out per-pixel mean GT depth
+    # also score the mean-GT-depth baseline: per cell of prior_cell_px pixels, the mean GT depth of the test
+    # images of OTHER clusters of the same condition (pipeline/data/depth_prior.py, evaluation/clusters.py)
+    mean_depth_baseline: bool = True
+    prior_cell_px: Annotated[int, Range(1, 1024)] = 10  # side of the baseline's square cells at GT resolution
+    # test-set clusters (cluster bootstrap, leave-one-cluster-out baseline): RobotCar stretches of this
+    # travelled distance within a run; nuScenes clusters are scenes
+    cluster_stretch_m: Positive = 100.0
+    cluster_fallback_frames: Annotated[int, Range(1, 100_000)] = 10  # stretch of frames without a pose
     # bootstrap intervals of every mean metric (pipeline/evaluation/bootstrap.py)
     confidence: Annotated[float, Range(0, 1, low_open=True, high_open=True)] = 0.95
     bootstrap_resamples: Annotated[int, Range(1, 1_000_000)] = 2000
@@ -55,6 +62,10 @@ class EvalConfig:
             raise ConfigError(f"eval.confidence must be in (0, 1), got {self.confidence}")
         if self.bootstrap_resamples < 1:
             raise ConfigError(f"eval.bootstrap_resamples must be >= 1, got {self.bootstrap_resamples}")
+        if self.prior_cell_px < 1 or self.cluster_fallback_frames < 1 or self.cluster_stretch_m <= 0:
+            raise ConfigError("eval.prior_cell_px and eval.cluster_fallback_frames must be >= 1 and "
+                              f"eval.cluster_stretch_m > 0, got {self.prior_cell_px}, "
+                              f"{self.cluster_fallback_frames}, {self.cluster_stretch_m}")
         if self.qualitative_per_condition < 0:
             raise ConfigError(f"eval.qualitative_per_condition must be >= 0, got {self.qualitative_per_condition}")
         for dataset, caps in self.caps_m.items():

@@ -15,10 +15,18 @@ testset.CONDITION_KEYS`` (RobotCar ``day`` / ``night``, nuScenes ``day-clear`` /
 Baselines (same layout, always median-scaled: they have no scale of their own):
 
 - ``flat``: a constant depth map; after the ratio it predicts each image's median GT depth everywhere.
-- ``mean_depth``: per pixel, the mean GT depth of the OTHER test images of the same condition
-  (leave-one-out). Our extraction has no GT for training frames on the real datasets (only test GT is
-  built or released), so this is a leave-one-out dataset prior, not a training-set prior. Pixels where no
-  other image has GT fall back to a flat value (the pooled mean GT depth of the others).
+- ``mean_depth``: a dataset prior of depth (:mod:`pipeline.data.depth_prior`): each pixel gets the mean
+  GT depth, over the test images of the OTHER clusters of the same condition, of its square cell of
+  ``eval.prior_cell_px`` pixels (at GT resolution; a cell where those images have no GT point takes the
+  mean of the smallest coarser cell that has some, up to the pooled mean). A cluster is a scene
+  (nuScenes) or a stretch of ``eval.cluster_stretch_m`` of a run (RobotCar), :mod:`pipeline.evaluation.
+  clusters`: neighbouring frames of a drive are near-copies, so leaving only the image itself out would
+  flatter the prior, and the cells keep sparse lidar GT (nuScenes) from starving a per-pixel mean. Our
+  extraction has no GT for training frames on the real datasets (only test GT is built or released), so
+  this is a leave-one-cluster-out test-set prior, not a training-set prior. A condition of one cluster
+  has no other cluster: its images are not scored by this baseline (metrics None, 0 images). How it was
+  estimated is recorded under ``baselines["mean_depth"]["estimate"]``: ``cell_px``, ``cluster_unit`` and
+  ``clusters`` (per condition).
 
 Also: abs_rel per GT-distance bin (``eval.bins_m``) at the largest cap, pixel-pooled within a bin; one row
 per (image, cap) for the model; and a few (input, prediction, GT) samples per condition, evenly spaced
@@ -29,15 +37,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Optional
+from typing import Callable, Hashable, Iterable, Iterator, Mapping, Optional
 
 import numpy as np
 import torch
 
 from pipeline.config.evaluation import EvalConfig
+from pipeline.data.depth_prior import ClusterCellSums
 from pipeline.data.errors import DataError
 from pipeline.data.images import read_rgb
 from pipeline.evaluation.bootstrap import mean_intervals
+from pipeline.evaluation.clusters import cluster_unit, read_frame_clusters
 from pipeline.evaluation.inference import (
     load_depth_model,
     load_image,
@@ -103,37 +113,35 @@ class EvaluationResult:
 
 
 class MeanDepthPrior:
-    """Per-condition per-pixel sums and counts of GT depth, for the leave-one-out mean-depth baseline."""
+    """Per condition, the cell sums of the test GT per cluster: the leave-one-cluster-out mean-depth baseline."""
 
-    def __init__(self, shape: tuple[int, int], conditions: Iterable[str]) -> None:
-        self.sums = {c: np.zeros(shape, dtype=np.float64) for c in conditions}
-        self.counts = {c: np.zeros(shape, dtype=np.int64) for c in conditions}
+    def __init__(self, shape: tuple[int, int], conditions: Iterable[str], cell_px: int) -> None:
+        self.cell_px = cell_px
+        self.cells = {c: ClusterCellSums(shape, cell_px) for c in conditions}
 
-    def add(self, condition: str, gt: np.ndarray) -> None:
-        valid = gt > 0
-        self.sums[condition][valid] += gt[valid]
-        self.counts[condition] += valid
+    def add(self, condition: str, cluster: Hashable, gt: np.ndarray) -> None:
+        self.cells[condition].add(cluster, gt)
 
     @classmethod
-    def from_test_set(cls, test_set: TestSet) -> "MeanDepthPrior":
-        """One pass over the GT of every test frame."""
+    def from_test_set(cls, test_set: TestSet, clusters: Mapping[str, Hashable], cell_px: int) -> "MeanDepthPrior":
+        """One pass over the GT of every test frame; ``clusters``: frame id -> cluster label."""
+        missing = [f.frame_id for f in test_set.frames if f.frame_id not in clusters]
+        if missing:
+            raise ValueError(f"no cluster label for {len(missing)} test frame(s), e.g. {missing[:3]}")
         w, h = test_set.gt_size
-        prior = cls((h, w), test_set.conditions)
+        prior = cls((h, w), test_set.conditions, cell_px)
         for frame in test_set.frames:
-            prior.add(frame.condition, load_gt(frame, test_set))
+            prior.add(frame.condition, clusters[frame.frame_id], load_gt(frame, test_set))
         return prior
 
-    def leave_one_out(self, condition: str, gt: np.ndarray) -> np.ndarray:
-        """Mean GT depth of the other images of ``condition`` per pixel (flat pooled mean where none has GT)."""
-        valid = gt > 0
-        sums = self.sums[condition] - np.where(valid, gt, 0.0)
-        counts = self.counts[condition] - valid
-        total = counts.sum()
-        flat = sums.sum() / total if total > 0 else FLAT_DEPTH_M
-        out = np.full(gt.shape, flat, dtype=np.float64)
-        has = counts > 0
-        out[has] = sums[has] / counts[has]
-        return out
+    def leave_out(self, condition: str, cluster: Hashable) -> Optional[np.ndarray]:
+        """The prior map of an image of ``cluster``: cell means of the other clusters of ``condition`` (None
+        when they hold no GT point, e.g. the condition has one cluster)."""
+        return self.cells[condition].leave_out(cluster)
+
+    def clusters(self) -> dict[str, int]:
+        """Clusters per condition."""
+        return {c: len(cells.clusters) for c, cells in self.cells.items()}
 
 
 def sample_indices(count: int, per_condition: int) -> list[int]:
@@ -188,8 +196,12 @@ def evaluate_predictions(
     cfg: EvalConfig,
     protocol: Protocol | str,
     progress: bool = False,
+    clusters: Optional[Mapping[str, Hashable]] = None,
 ) -> EvaluationResult:
-    """Score ``(frame_id, depth at GT resolution)`` pairs (any order, each test frame exactly once)."""
+    """Score ``(frame_id, depth at GT resolution)`` pairs (any order, each test frame exactly once).
+
+    ``clusters`` (frame id -> cluster label, :func:`pipeline.evaluation.clusters.read_frame_clusters`) is
+    needed for the mean-depth baseline (``eval.mean_depth_baseline``)."""
     if isinstance(protocol, str):
         protocol = get_protocol(protocol, test_set.dataset)
     protocol.check_crop(test_set.crop)
@@ -199,7 +211,11 @@ def evaluate_predictions(
     model = _Accumulator(test_set.conditions, caps, cfg)
     baselines = {name: _Accumulator(test_set.conditions, caps, cfg) for name in BASELINES
                  if name != "mean_depth" or cfg.mean_depth_baseline}
-    prior = MeanDepthPrior.from_test_set(test_set) if "mean_depth" in baselines else None
+    prior = None
+    if "mean_depth" in baselines:
+        if clusters is None:
+            raise ValueError("the mean-depth baseline needs the test frames' clusters (eval.mean_depth_baseline)")
+        prior = MeanDepthPrior.from_test_set(test_set, clusters, cfg.prior_cell_px)
     n_bins = len(cfg.bins_m) - 1
     bin_sums = {c: np.zeros(n_bins) for c in test_set.conditions}
     bin_counts = {c: np.zeros(n_bins, dtype=np.int64) for c in test_set.conditions}
@@ -236,7 +252,7 @@ def evaluate_predictions(
                     sums, counts = binned_abs_rel_sums(selection.gt, selection.pred, cfg.bins_m)
                     bin_sums[frame.condition] += sums
                     bin_counts[frame.condition] += counts
-            _score_baselines(baselines, prior, frame, gt, protocol, caps)
+            _score_baselines(baselines, prior, clusters, frame, gt, protocol, caps)
             if frame_id in wanted:
                 samples[frame_id] = QualitativeSample(frame_id, frame.condition, read_rgb(frame.image),
                                                       (pred * ratio_largest).astype(np.float32), gt)
@@ -254,10 +270,13 @@ def evaluate_predictions(
         for i, (lo, hi) in enumerate(zip(cfg.bins_m[:-1], cfg.bins_m[1:]))
     ]
     order = {f.frame_id: i for i, f in enumerate(test_set.frames)}
+    baseline_blocks = {name: acc.summary(test_set) for name, acc in baselines.items()}
+    if prior is not None:
+        baseline_blocks["mean_depth"]["estimate"] = prior_estimate(prior, test_set.dataset, cfg)
     return EvaluationResult(
         dataset=test_set.dataset, protocol=protocol.name, scaling=cfg.scaling, caps=caps,
         conditions=test_set.conditions, metrics=model.summary(test_set),
-        baselines={name: acc.summary(test_set) for name, acc in baselines.items()}, bins=bins,
+        baselines=baseline_blocks, bins=bins,
         per_image=sorted(per_image, key=lambda r: (order[r["frame_id"]], r["cap_m"])),
         intervals={"method": "percentile bootstrap over test images", "confidence": cfg.confidence,
                    "resamples": cfg.bootstrap_resamples, "seed": cfg.bootstrap_seed},
@@ -268,14 +287,24 @@ def evaluate_predictions(
     )
 
 
-def _score_baselines(baselines: dict, prior: Optional[MeanDepthPrior], frame: EvalFrame, gt: np.ndarray,
-                     protocol: Protocol, caps: tuple[float, ...]) -> None:
-    maps = {"flat": np.full(gt.shape, FLAT_DEPTH_M)}
+def prior_estimate(prior: MeanDepthPrior, dataset: str, cfg: EvalConfig) -> dict:
+    """How the mean-depth baseline was estimated (``baselines.mean_depth.estimate`` of the metrics)."""
+    return {"method": "mean GT depth per cell over the test images of the other clusters of the same condition "
+                      "(empty cells: smallest coarser cell with GT), median-scaled",
+            "cell_px": prior.cell_px,
+            "cluster_unit": cluster_unit(dataset, cfg.cluster_stretch_m, cfg.cluster_fallback_frames),
+            "clusters": prior.clusters()}
+
+
+def _score_baselines(baselines: dict, prior: Optional[MeanDepthPrior], clusters: Optional[Mapping[str, Hashable]],
+                     frame: EvalFrame, gt: np.ndarray, protocol: Protocol, caps: tuple[float, ...]) -> None:
+    maps: dict[str, Optional[np.ndarray]] = {"flat": np.full(gt.shape, FLAT_DEPTH_M)}
     if prior is not None:
-        maps["mean_depth"] = prior.leave_one_out(frame.condition, gt)
+        maps["mean_depth"] = prior.leave_out(frame.condition, clusters[frame.frame_id])
     for name, depth in maps.items():
-        for cap in caps:
-            baselines[name].add(frame.condition, cap, select_pixels(gt, depth, protocol, cap, BASELINE_SCALING))
+        for cap in caps:  # no prior (no other cluster): the image is not scored by that baseline
+            selection = None if depth is None else select_pixels(gt, depth, protocol, cap, BASELINE_SCALING)
+            baselines[name].add(frame.condition, cap, selection)
 
 
 def predict_test_set(net: torch.nn.Module, meta: dict, test_set: TestSet, resize: str,
@@ -332,7 +361,9 @@ def run_evaluation(
     log(f"{len(test_set.frames)} test frames ({', '.join(f'{c}: {len(test_set.of(c))}' for c in test_set.conditions)})"
         f", protocol {protocol.name}, scaling {cfg.scaling}, model {meta['kind']} {meta['size'][0]}x{meta['size'][1]}")
     predictions = predict_test_set(net, meta, test_set, protocol.resize, cfg.batch_size)
-    result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress)
+    clusters = read_frame_clusters(frames_dir, cfg.cluster_stretch_m, cfg.cluster_fallback_frames) \
+        if cfg.mean_depth_baseline else None
+    result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress, clusters=clusters)
     result.model = meta
     result.notes = _model_notes(meta, test_set) + result.notes + [
         f"test-set size differs from the published one: {w}" for w in test_set.count_warnings]

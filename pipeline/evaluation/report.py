@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from pipeline.evaluation.clusters import cluster_plural
 from pipeline.evaluation.evaluate import EvaluationResult, QualitativeSample, cap_key
 from pipeline.evaluation.metrics import METRIC_NAMES
 from pipeline.evaluation.paper import (
@@ -35,7 +36,7 @@ PAPER_LABEL = {"robotcar": "paper (real RobotCar)", "nuscenes": "paper (real nuS
 DATASET_TITLE = {"robotcar": "Oxford RobotCar", "nuscenes": "nuScenes"}
 #: Table 1 block titles of our condition keys
 BLOCK_TITLE = {"day": "Day", "night": "Night", "day-clear": "Day-clear", "day-rain": "Day-rain"}
-BASELINE_TITLE = {"flat": "flat depth (median-scaled)", "mean_depth": "mean GT depth, leave-one-out (median-scaled)"}
+BASELINE_TITLE = {"flat": "flat depth (median-scaled)", "mean_depth": "mean GT depth (median-scaled)"}
 COLUMN_TITLE = {"abs_rel": "abs_rel ↓", "sq_rel": "sq_rel ↓", "rmse": "rmse ↓", "rmse_log": "rmse_log ↓",
                 "a1": "δ<1.25 ↑", "a2": "δ<1.25² ↑", "a3": "δ<1.25³ ↑"}
 #: the paper's frame notation of a network input size (Table 1 caption)
@@ -78,6 +79,28 @@ def method_label(meta: dict) -> str:
     return {"gcpa": "PromptMono (GCPA)", "pgm_pim": "PromptMono (PGM+PIM)"}.get(prompt, "PromptMono baseline")
 
 
+def baseline_title(name: str, block: dict, dataset: str) -> str:
+    """Row label of a baseline; the mean-depth one says what it averages (its ``estimate``)."""
+    estimate = block.get("estimate")
+    if name != "mean_depth" or not estimate:
+        return BASELINE_TITLE[name]
+    return f"mean GT depth of other {cluster_plural(dataset)}, {estimate['cell_px']}-px cells (median-scaled)"
+
+
+def _baseline_notes(result: EvaluationResult) -> list[str]:
+    estimate = (result.baselines.get("mean_depth") or {}).get("estimate")
+    if not estimate:
+        return []
+    per_condition = ", ".join(f"{BLOCK_TITLE.get(c, c)} {n}" for c, n in estimate["clusters"].items())
+    alone = [BLOCK_TITLE.get(c, c) for c, n in estimate["clusters"].items() if n < 2]
+    return [f"- mean-depth baseline: each pixel gets the mean GT depth of its {estimate['cell_px']}x"
+            f"{estimate['cell_px']}-px cell over the test images of the OTHER clusters of the same condition (a "
+            "cell without their GT: the smallest coarser cell with some); a cluster is a "
+            f"{estimate['cluster_unit']}; clusters per condition: {per_condition}."
+            + (f" {', '.join(alone)}: one cluster, no other one to average, so the baseline is not scored there "
+               "(–)." if alone else "")]
+
+
 def _fmt(value: Optional[float]) -> str:
     return "–" if value is None else f"{value:.{DECIMALS}f}"
 
@@ -106,8 +129,8 @@ def _ours_rows(result: EvaluationResult, condition: str, cap: float, meta: dict,
     rows = [[f"**{method_label(meta)}**", f"{frames} {data}", meta.get("backbone", "?"), key,
              *(_fmt_ci(result.metrics, condition, key, m) for m in metrics), ours_label]]
     for name, block in result.baselines.items():
-        rows.append([BASELINE_TITLE[name], "–", "–", key, *(_fmt_ci(block, condition, key, m) for m in metrics),
-                     ours_label])
+        rows.append([baseline_title(name, block, dataset), "–", "–", key,
+                     *(_fmt_ci(block, condition, key, m) for m in metrics), ours_label])
     return rows
 
 
@@ -156,8 +179,8 @@ def _nuscenes_tables(result: EvaluationResult, meta: dict, ours_label: str) -> l
         key = cap_key(cap)
         ours = [[f"**{method_label(meta)}** ({key})", f"{frames} {data}",
                  *(_fmt_ci(result.metrics, c, key, m) for c in conditions for m in TABLE2_METRICS), ours_label]]
-        ours += [[f"{BASELINE_TITLE[n]} ({key})", "–", *(_fmt_ci(b, c, key, m) for c in conditions
-                                                         for m in TABLE2_METRICS), ours_label]
+        ours += [[f"{baseline_title(n, b, 'nuscenes')} ({key})", "–",
+                  *(_fmt_ci(b, c, key, m) for c in conditions for m in TABLE2_METRICS), ours_label]
                  for n, b in result.baselines.items()]
         rows += ours
     lines += [f"## Table 2 layout (paper rows at {cap_key(TABLE2[0].cap_m)})", "", *_table(header, rows), ""]
@@ -168,8 +191,8 @@ def _nuscenes_tables(result: EvaluationResult, meta: dict, ours_label: str) -> l
             key = cap_key(cap)
             full.append([BLOCK_TITLE.get(c, c), f"**{method_label(meta)}**", key,
                          *(_fmt_ci(result.metrics, c, key, m) for m in METRIC_NAMES)])
-            full += [[BLOCK_TITLE.get(c, c), BASELINE_TITLE[n], key, *(_fmt_ci(b, c, key, m) for m in METRIC_NAMES)]
-                     for n, b in result.baselines.items()]
+            full += [[BLOCK_TITLE.get(c, c), baseline_title(n, b, "nuscenes"), key,
+                      *(_fmt_ci(b, c, key, m) for m in METRIC_NAMES)] for n, b in result.baselines.items()]
     lines += ["## All seven metrics (this run)", "", *_table(full_header, full), ""]
     return lines
 
@@ -232,6 +255,7 @@ def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, da
         f"on the real dataset; rows labelled **{ours_label}** are computed here. Numbers on the synthetic world "
         "are NOT comparable to the paper's.",
         "- baselines are always median-scaled (they carry no scale); the model uses the scaling above.",
+        *_baseline_notes(result),
         *([f"- `[low, high]` beside a value computed here: its {100 * result.intervals['confidence']:g} % "
            f"percentile-bootstrap interval over the test images ({result.intervals['resamples']} resamples, "
            "seeded); consecutive frames of one drive are correlated, so it is optimistic on few stretches."]

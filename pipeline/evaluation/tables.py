@@ -10,7 +10,8 @@ NOT_CAPS = ("counts", "ci")
 
 def depth_table(name: str, metrics: dict) -> str:
     """Rows condition x cap with the seven metrics and abs_rel's bootstrap interval (when the file has one),
-    then the trivial baselines' abs_rel."""
+    then the trivial baselines' abs_rel: the flat map and the mean GT depth of the other clusters (stretches /
+    scenes) of the condition, both median-scaled ("-": not scored, e.g. a condition of one cluster)."""
     head = (f"{'condition':<11} {'cap':>4} " + " ".join(f"{m:>8}" for m in METRICS)
             + f"  {'abs_rel 95% CI':>16}   flat abs_rel  mean abs_rel")
     model = metrics.get("model") or {}
@@ -29,9 +30,13 @@ def depth_table(name: str, metrics: dict) -> str:
             row += f"  {f'[{ci[0]:.3f}, {ci[1]:.3f}]' if ci else '-':>16}"
             flat = ((base.get("flat") or {}).get(cond) or {}).get(cap, {}).get("abs_rel")
             mean = ((base.get("mean_depth") or {}).get(cond) or {}).get(cap, {}).get("abs_rel")
-            row += f"   {flat if flat is None else f'{flat:12.3f}'}  {mean if mean is None else f'{mean:12.3f}'}"
+            row += f"   {_cell(flat)}  {_cell(mean)}"
             lines.append(row)
     return "\n".join(lines)
+
+
+def _cell(value: float | None) -> str:
+    return f"{'-':>12}" if value is None else f"{value:12.3f}"
 
 
 def stage_timings(lock: dict, read_json) -> list[tuple[str, float | None]]:
