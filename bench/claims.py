@@ -1,25 +1,31 @@
-"""Tables 1 and 3 at bench scale and the paper's claims read from their intervals (issue 12).
+"""Tables 1 and 3 at bench scale and the paper's claims decided by the project's verdict rule.
 
     .venv/bin/python bench/claims.py                       # the b-* experiments (reports/bench_claims.md)
     .venv/bin/python bench/claims.py --role full=my-full --role baseline=my-base --out /tmp/claims.md
     .venv/bin/python bench/claims.py --role nuscenes:full=ns-full-rerun      # one dataset's row only
+    .venv/bin/python bench/claims.py --role full=b-t3-full,b-t3-full-s1,b-t3-full-s2   # three seeds of a row
+    .venv/bin/python bench/claims.py --export reports/bench_claims_runs    # + copy every run into the repo
+    .venv/bin/python bench/claims.py --from reports/bench_claims_runs      # rebuild from those copies alone
 
-Reads committed DVC experiments (their ``refs/exps`` commits, with git): each role of
-:data:`pipeline.evaluation.claims.ROLES` names one experiment (``--role ROLE=EXPERIMENT``; defaults: the
-``b-*`` names the queue commands below use). For each dataset it takes the rows whose
-``metrics/<dataset>.json`` that experiment really produced (its model block matches the experiment's
-params; an experiment run with targets of the other dataset only carries the workspace's metrics and is
-left out), and writes
+Each role of :data:`pipeline.evaluation.claims.ROLES` names one or more experiments (``--role
+ROLE=EXP[,EXP...]``; defaults: the ``b-*`` names of ``experiments/bench_claims.sh``). Every name also takes
+the experiments named ``<name>-s<seed>`` (``dvc exp run --queue -n b-t3-full-s1 -S train.seed=1 ...``): the
+runs of one row are its seeds, read from each run's ``train.seed``; the runs of a row must differ in nothing
+else. The runs come from this repository's DVC experiments (their ``refs/exps`` commits, read with git) or,
+with ``--from FOLDER``, from copies that ``--export FOLDER`` wrote (``bench/claims_runs.py``). For each
+dataset a row keeps the runs whose ``metrics/<dataset>.json`` that run really produced (its model block
+matches its params; an experiment run with targets of the other dataset only carries the workspace's
+metrics and is left out). It writes
 
-* one table per dataset: every row's abs_rel and a1 with their 95 % bootstrap intervals per condition at
-  the primary cap, the trivial baselines, the depth net's parameters, and the CPU cost (train and evaluate
-  wall seconds from the stage metrics);
-* the paper's claims (:func:`pipeline.evaluation.claims.paper_claims`) with a verdict from the paired
-  intervals and the evidence that decided it;
+* one table per dataset: every row's abs_rel and a1 per condition at the primary cap (one seed: the value
+  and evaluate's image-level bootstrap interval; several: the mean ± standard deviation over seeds), the
+  trivial baselines, the depth net's parameters, and the CPU cost (train and evaluate wall seconds);
+* the paper's claims (:func:`pipeline.evaluation.claims.paper_claims`), each decided by
+  :mod:`pipeline.evaluation.verdict` over seeds x clusters of test images, with each seed's own difference and
+  each row's mean ± seed standard deviation beside it;
 * the shared stages' cost (render, extract, CycleGAN, translate, pairs) and the test sets (frames per
-  condition, metres of street the RobotCar test frames span, nuScenes test scenes), read from the
-  experiments' cached outputs;
-* the exact ``dvc exp run`` command of every row, rebuilt from its params against this checkout's
+  condition, metres of street the RobotCar test frames span, nuScenes test scenes);
+* the exact ``dvc exp run`` command of every run, rebuilt from its params against this checkout's
   params.yaml.
 
 Also writes the figures as JSON beside the markdown (``--json``).
@@ -30,7 +36,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import subprocess
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -42,10 +48,25 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.claims_runs import ExperimentRuns, FolderRuns, cluster_params_of, export_run  # noqa: E402
 from pipeline.config.loader import load_params  # noqa: E402
-from pipeline.evaluation.claims import ROLES, ClaimResult, evaluate_claims, paper_claims  # noqa: E402
-from pipeline.evaluation.clusters import cluster_plural, cluster_unit, frame_clusters  # noqa: E402
-from pipeline.evaluation.experiments import dotted_get, per_image_table  # noqa: E402
+from pipeline.evaluation.claims import (  # noqa: E402
+    ROLES,
+    UNKNOWN_SEED,
+    ClaimResult,
+    ComparisonResult,
+    evaluate_claims,
+    paper_claims,
+)
+from pipeline.evaluation.clusters import cluster_plural, cluster_unit  # noqa: E402
+from pipeline.evaluation.experiments import (  # noqa: E402
+    SEED_PARAM,
+    check_seed_runs,
+    dotted_get,
+    flat_params,
+    seeded_table,
+)
+from pipeline.evaluation.verdict import MIN_CLUSTERS, Estimate, describe  # noqa: E402
 from pipeline.models.summary import parameter_summary  # noqa: E402
 
 #: dataset -> role -> experiment: RobotCar the b-t* runs, nuScenes the b-ns-* reruns on the bench world with
@@ -68,29 +89,19 @@ DEFAULT_TARGETS = {
 DATASETS = {"robotcar": {"day": "day", "cap": 60}, "nuscenes": {"day": "day-clear", "cap": 80}}
 
 
-def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
-    out = {}
-    for k, v in tree.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict) and v:
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
+# ---------------------------------------------------------------------------------------------- rows and runs
+
+
+def runs_of_names(names: list[str], available: list[str]) -> list[str]:
+    """The experiments a role's names stand for: each name itself (when it exists) and every ``<name>-s<seed>``,
+    in seed order, without repeats."""
+    out: list[str] = []
+    for name in names:
+        seeds = sorted((int(m[1]), n) for n in available if (m := re.fullmatch(re.escape(name) + r"-s([0-9]+)", n)))
+        for n in ([name] if name in available else []) + [n for _, n in seeds]:
+            if n not in out:
+                out.append(n)
     return out
-
-
-def command_line(name: str, params: dict, base: dict, targets: str) -> str:
-    """``dvc exp run -n NAME -S k=v ...`` for the params where this experiment differs from ``base``."""
-    a, b = _flatten(params), _flatten(base)
-    sets = []
-    for key in sorted(set(a) | set(b)):
-        if a.get(key) != b.get(key) and key in a:
-            value = a[key]
-            text = json.dumps(value) if isinstance(value, (list, dict)) else ("null" if value is None else
-                                                                             str(value).lower() if isinstance(
-                                                                                 value, bool) else str(value))
-            sets.append(f"-S {key}={text}")
-    return " ".join(["dvc exp run --queue -n", name, *sets, *([targets] if targets else [])])
 
 
 def scored_by(row: dict, dataset: str) -> bool:
@@ -111,55 +122,24 @@ def _prompt_module(params: dict) -> str:
     return str(dotted_get(params, "model.prompt"))
 
 
-def experiment_refs() -> dict[str, str]:
-    """Experiment name -> commit, from the ``refs/exps`` namespace DVC keeps (the last one wins for a name)."""
-    out = subprocess.run(["git", "for-each-ref", "refs/exps", "--format=%(objectname) %(refname)"],
-                         capture_output=True, text=True, cwd=ROOT, check=True)
-    refs = {}
-    for line in out.stdout.splitlines():
-        sha, ref = line.split(" ", 1)
-        refs[ref.rsplit("/", 1)[-1]] = sha
-    return refs
+def run_seed(row: dict) -> Any:
+    """The run's train.seed (claims.UNKNOWN_SEED for params without one)."""
+    seed = dotted_get(row["params"], SEED_PARAM)
+    return UNKNOWN_SEED if seed is None else seed
 
 
-def experiment_row(name: str, rev: str) -> dict:
-    """``{name, rev, params, metrics}`` of one experiment commit, read with git (params.yaml and every JSON
-    under metrics/ as committed): the rows ``dvc exp show`` would give, without walking every commit."""
-    params = yaml.safe_load(_git_show(rev, "params.yaml") or "{}")
-    listing = subprocess.run(["git", "ls-tree", "-r", "--name-only", rev, "metrics/"], capture_output=True,
-                             text=True, cwd=ROOT, check=True).stdout.split()
-    metrics = {}
-    for path in listing:
-        if path.endswith(".json"):
-            try:
-                metrics[path] = json.loads(_git_show(rev, path) or "{}")
-            except json.JSONDecodeError:
-                continue
-    return {"name": name, "rev": rev, "params": params, "metrics": metrics}
-
-
-def _git_show(rev: str, path: str) -> str | None:
-    out = subprocess.run(["git", "show", f"{rev}:{path}"], capture_output=True, text=True, cwd=ROOT)
-    return out.stdout if out.returncode == 0 else None
-
-
-def cached_file(rev: str, out_path: str, relpath: str) -> Path | None:
-    """A file of a DVC-tracked output folder ``out_path`` as experiment ``rev`` left it in the local cache."""
-    lock = _git_show(rev, "dvc.lock")
-    if lock is None:
-        return None
-    for stage in (yaml.safe_load(lock).get("stages") or {}).values():
-        for out in stage.get("outs") or []:
-            if out.get("path") == out_path and str(out.get("md5", "")).endswith(".dir"):
-                md5 = out["md5"][:-4]
-                listing = ROOT / ".dvc" / "cache" / "files" / "md5" / md5[:2] / (md5[2:] + ".dir")
-                if not listing.is_file():
-                    return None
-                for entry in json.loads(listing.read_text()):
-                    if entry["relpath"] == relpath:
-                        f = ROOT / ".dvc" / "cache" / "files" / "md5" / entry["md5"][:2] / entry["md5"][2:]
-                        return f if f.is_file() else None
-    return None
+def command_line(name: str, params: dict, base: dict, targets: str) -> str:
+    """``dvc exp run -n NAME -S k=v ...`` for the params where this experiment differs from ``base``."""
+    a, b = flat_params(params), flat_params(base)
+    sets = []
+    for key in sorted(set(a) | set(b)):
+        if a.get(key) != b.get(key) and key in a:
+            value = a[key]
+            text = json.dumps(value) if isinstance(value, (list, dict)) else ("null" if value is None else
+                                                                             str(value).lower() if isinstance(
+                                                                                 value, bool) else str(value))
+            sets.append(f"-S {key}={text}")
+    return " ".join(["dvc exp run --queue -n", name, *sets, *([targets] if targets else [])])
 
 
 def mean_depth_label(block: dict, dataset: str) -> str:
@@ -168,41 +148,6 @@ def mean_depth_label(block: dict, dataset: str) -> str:
     if not estimate:  # metrics of an evaluation before the baseline left whole clusters out
         return "trivial: leave-one-image-out per-pixel mean GT depth"
     return f"trivial: mean GT depth of other {cluster_plural(dataset)}, {estimate['cell_px']}-px cells"
-
-
-def interim_frames(rev: str, dataset: str) -> pd.DataFrame | None:
-    f = cached_file(rev, f"data/interim/{dataset}", "frames.parquet")
-    return pd.read_parquet(f) if f is not None else None
-
-
-def test_set(frames: pd.DataFrame | None) -> dict:
-    """Test frames per condition, and (RobotCar) the metres of street they span / (nuScenes) test scenes."""
-    if frames is None:
-        return {}
-    dataset = str(frames["dataset"].iloc[0])
-    test = frames[(frames["split"] == "test") & (frames["role"] == "target")]
-    train = frames[(frames["split"] == "train") & (frames["role"] == "target")]
-    out: dict = {"train_targets": {c: int(n) for c, n in train.groupby("condition").size().items()}}
-    for cond, group in test.groupby("condition"):
-        group = group.sort_values("timestamp_us")
-        entry: dict = {"frames": int(len(group)), "sequences": int(group["sequence"].nunique())}
-        if dataset == "robotcar":
-            pos = np.stack([np.asarray(t, dtype=float).reshape(4, 4)[:3, 3] for t in group["T_world_cam"]])
-            entry["span_m"] = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
-        out[str(cond)] = entry
-    return out
-
-
-def _ci(metrics: dict, cond: str, cap: str, metric: str) -> str:
-    value = dotted_get(metrics, f"{cond}.{cap}.{metric}")
-    if value is None:
-        return ""
-    ci = dotted_get(metrics, f"{cond}.ci.{cap}.{metric}")
-    return f"{value:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{value:.3f}"
-
-
-def _fmt_diff(d) -> str:
-    return f"{d.mean:+.3f} [{d.interval.low:+.3f}, {d.interval.high:+.3f}]"
 
 
 def shared_cost(row: dict, dataset: str) -> dict[str, float]:
@@ -225,129 +170,232 @@ def parameters(params: dict, base_cfg) -> int:
     return int(parameter_summary(model, base_cfg.pose)["depth_net"])
 
 
-def dataset_section(dataset: str, rows: dict[str, dict], base_params: dict, cfg, targets: dict[str, str],
-                    confidence: float, resamples: int, seed: int) -> tuple[list[str], dict]:
-    spec = DATASETS[dataset]
-    cap = f"{spec['cap']}m"
-    present = {role: row for role, row in rows.items() if scored_by(row, dataset)}
-    skipped = sorted(set(rows) - set(present))
-    out: dict = {"dataset": dataset, "cap_m": spec["cap"], "rows": {}, "skipped": skipped}
-    lines = [f"## {dataset}", ""]
-    if not present:
-        return lines + ["No experiment of this benchmark scored this dataset.", ""], out
-    first = present.get("full") or next(iter(present.values()))
-    metrics0 = first["metrics"][f"metrics/{dataset}.json"]
-    conditions = [c for c in metrics0 if isinstance(metrics0[c], dict) and cap in metrics0[c]]
-    conditions = [spec["day"]] + [c for c in conditions if c != spec["day"]] if spec["day"] in conditions \
-        else conditions
-    frames = interim_frames(first["rev"], dataset)
-    ts = test_set(frames)
-    out["test_set"] = ts
-    stretch_m, fallback_frames = cfg.eval.cluster_stretch_m, cfg.eval.cluster_fallback_frames
-    clusters = frame_clusters(frames, stretch_m, fallback_frames) if frames is not None else None
-    if clusters:
-        out["clusters"] = len(set(clusters.values()))
-    if ts:
-        parts = []
-        for c in conditions:
-            e = ts.get(c) or ts.get("day-clear" if c == "day" else c) or {}
-            if e:
-                extra = f", {e['span_m'] / 1000:.2f} km of street" if "span_m" in e else \
-                    f", {e['sequences']} scenes"
-                parts.append(f"{c}: {e['frames']} frames{extra}")
-        lines += [f"Test set: {'; '.join(parts)}. Training targets per condition: "
-                  f"{', '.join(f'{k} {v}' for k, v in ts['train_targets'].items())}.", ""]
-    head = ["row", "experiment", *(f"{c} {m}" for c in conditions for m in ("abs_rel", "a1")),
-            "depth-net params", "train s (s/step)", "evaluate s"]
-    lines += [f"abs_rel and a1 at {cap} ({metrics0.get('scaling', '')} scaling), value [{100 * confidence:g} % "
-              "bootstrap interval over test images]; times: wall seconds on this machine's 2 CPU cores.", "",
-              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    tables = {}
-    for role in ROLES:
-        if role not in present:
-            continue
-        row = present[role]
-        m = row["metrics"][f"metrics/{dataset}.json"]
-        train = row["metrics"].get(f"metrics/train/{dataset}.json") or {}
-        n_params = parameters(row["params"], cfg)
-        steps = train.get("steps") or 0
-        secs = train.get("seconds")
-        per_step = f" ({secs / steps:.2f})" if secs and steps else ""
-        vals = [LABELS[role], f"`{row['name']}`", *(_ci(m, c, cap, k) for c in conditions for k in ("abs_rel", "a1")),
-                f"{n_params / 1e6:.3f} M", f"{secs:.0f}{per_step}" if secs is not None else "",
-                f"{m.get('stage_seconds', 0):.0f}"]
-        lines.append("| " + " | ".join(vals) + " |")
-        table = per_image_table(row["rev"], f"reports/{dataset}_per_image.csv")
-        if table is not None:
-            tables[role] = table
-        out["rows"][role] = {
-            "experiment": row["name"], "rev": row["rev"], "parameters": n_params, "train_seconds": secs,
-            "train_stage_seconds": train.get("stage_seconds"), "steps": steps,
+# ---------------------------------------------------------------------------------------------- the table
+
+
+def _mean(values: list) -> float | None:
+    values = [float(v) for v in values if v is not None]
+    return float(np.mean(values)) if values else None
+
+
+def value_cell(metrics: list[dict], cond: str, cap: str, metric: str) -> str:
+    """One run: ``value [image-level bootstrap interval]``; several: ``mean ± seed sd (n seeds)``."""
+    values = [v for v in (dotted_get(m, f"{cond}.{cap}.{metric}") for m in metrics) if v is not None]
+    if not values:
+        return ""
+    if len(metrics) == 1:
+        ci = dotted_get(metrics[0], f"{cond}.ci.{cap}.{metric}")
+        return f"{values[0]:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{values[0]:.3f}"
+    sd = float(np.std(values, ddof=1)) if len(values) > 1 else float("nan")
+    return f"{np.mean(values):.3f} ± {sd:.3f} ({len(values)} seeds)"
+
+
+def row_summary(role: str, runs: list[dict], dataset: str, conditions: list[str], cap: str, cfg, base_params: dict,
+                targets: str) -> dict:
+    """The JSON of one row: its runs (seed, metrics, interval, seconds, command) and means over them."""
+    out_runs = []
+    for run in runs:
+        m = run["metrics"][f"metrics/{dataset}.json"]
+        train = run["metrics"].get(f"metrics/train/{dataset}.json") or {}
+        out_runs.append({
+            "experiment": run["name"], "rev": run["rev"], "seed": run_seed(run), "train_seconds": train.get("seconds"),
+            "train_stage_seconds": train.get("stage_seconds"), "steps": train.get("steps") or 0,
             "evaluate_stage_seconds": m.get("stage_seconds"),
             "metrics": {c: {k: dotted_get(m, f"{c}.{cap}.{k}") for k in ("abs_rel", "a1")} for c in conditions},
             "intervals": {c: {k: dotted_get(m, f"{c}.ci.{cap}.{k}") for k in ("abs_rel", "a1")} for c in conditions},
-            "command": command_line(row["name"], row["params"], base_params, targets.get(role, "")),
-        }
+            "command": command_line(run["name"], run["params"], base_params, targets)})
+    values = {c: {k: [r["metrics"][c][k] for r in out_runs if r["metrics"][c][k] is not None]
+                  for k in ("abs_rel", "a1")} for c in conditions}
+    return {
+        "role": role, "experiments": [r["experiment"] for r in out_runs], "seeds": [r["seed"] for r in out_runs],
+        "parameters": parameters(runs[0]["params"], cfg),
+        "train_seconds": _mean([r["train_seconds"] for r in out_runs]), "steps": out_runs[0]["steps"],
+        "evaluate_stage_seconds": _mean([r["evaluate_stage_seconds"] for r in out_runs]),
+        "metrics": {c: {k: {"mean": float(np.mean(v)) if v else None,
+                            "seed_sd": float(np.std(v, ddof=1)) if len(v) > 1 else None}
+                        for k, v in ks.items()} for c, ks in values.items()},
+        "runs": out_runs,
+    }
+
+
+def table_lines(present: dict[str, list[dict]], summaries: dict[str, dict], dataset: str, conditions: list[str],
+                cap: str, metrics0: dict, confidence: float) -> list[str]:
+    head = ["row", "experiments (seeds)", *(f"{c} {m}" for c in conditions for m in ("abs_rel", "a1")),
+            "depth-net params", "train s (s/step)", "evaluate s"]
+    lines = [f"abs_rel and a1 at {cap} ({metrics0.get('scaling', '')} scaling). A row of one run: its value "
+             f"[{100 * confidence:g} % image-level bootstrap interval of evaluate: it treats every test image as "
+             "independent and leaves training noise out, so it is optimistic]; a row of several seeds: mean ± "
+             "standard deviation over its seeds. Times: wall seconds on this machine's 2 CPU cores (mean over "
+             "the runs).", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for role, runs in present.items():
+        s = summaries[role]
+        metrics = [r["metrics"][f"metrics/{dataset}.json"] for r in runs]
+        secs, steps = s["train_seconds"], s["steps"]
+        per_step = f" ({secs / steps:.2f})" if secs and steps else ""
+        names = ", ".join(f"`{r['name']}` ({run_seed(r)})" for r in runs)
+        vals = [LABELS[role], names, *(value_cell(metrics, c, cap, k) for c in conditions for k in ("abs_rel", "a1")),
+                f"{s['parameters'] / 1e6:.3f} M", f"{secs:.0f}{per_step}" if secs is not None else "",
+                f"{s['evaluate_stage_seconds'] or 0:.0f}"]
+        lines.append("| " + " | ".join(vals) + " |")
     for base in ("flat", "mean_depth"):
         b = dotted_get(metrics0, f"baselines.{base}")
         if b:
             label = "trivial: flat map" if base == "flat" else mean_depth_label(b, dataset)
-            lines.append("| " + " | ".join([label, "", *(_ci(b, c, cap, k) for c in conditions
+            lines.append("| " + " | ".join([label, "", *(value_cell([b], c, cap, k) for c in conditions
                                                          for k in ("abs_rel", "a1")), "", "", ""]) + " |")
-            out.setdefault("baselines", {})[base] = {c: {k: dotted_get(b, f"{c}.{cap}.{k}") for k in ("abs_rel", "a1")}
-                                                     for c in conditions}
-    if skipped:
-        lines += ["", f"Not scored on {dataset} (run with the other dataset's targets only): "
-                  + ", ".join(f"`{rows[r]['name']}` ({r})" for r in skipped) + "."]
-    # claims
-    challenging = [c for c in conditions if c != spec["day"]]
-    results = evaluate_claims(paper_claims(challenging, spec["day"], roles=tuple(tables)), tables, spec["cap"],
-                              confidence=confidence, resamples=resamples, seed=seed, clusters=clusters)
-    unit = f"{cluster_plural(dataset)} (a cluster: a {cluster_unit(dataset, stretch_m, fallback_frames)})"
-    lines += ["", f"### {dataset}: the paper's claims, read from the intervals", "",
-              f"Verdict from abs_rel at {cap}: the {100 * confidence:g} % interval of the per-image difference over "
-              f"the shared test images (paired; unpaired for day vs night), from a cluster bootstrap over {unit}"
-              f" ({out.get('clusters', '?')} clusters over all conditions; images of one stretch or scene are "
-              "correlated) and from the image-level bootstrap (after `images:`): a comparison is decided only "
-              "when both intervals exclude 0 on the same side. a1's difference is evidence beside it "
-              "(`pipeline/evaluation/claims.py`).", ""]
-    lines += claim_lines(results)
-    out["claims"] = [claim_json(r) for r in results]
-    cost = shared_cost(first, dataset)
-    out["shared_cost_seconds"] = cost
-    lines += ["", "Shared stages (run once, cached for every row): "
-              + ", ".join(f"{k} {v:.0f} s" for k, v in cost.items()) + "."]
-    return lines + [""], out
-
-
-def claim_lines(results: list[ClaimResult]) -> list[str]:
-    lines = []
-    for r in results:
-        if r.verdict == "not run":
-            lines.append(f"- {r.claim.text}: **not run** (needs {', '.join(r.missing)})")
-            continue
-        evidence = "; ".join(
-            f"{c.comparison.describe()}: abs_rel {_fmt_diff(c.difference)}"
-            + (f" (images: [{c.image_level.interval.low:+.3f}, {c.image_level.interval.high:+.3f}])"
-               if c.image_level is not None else "")
-            + "".join(f", {m} {_fmt_diff(d)}" for m, d in c.secondary.items()) + f" -> {c.verdict}"
-            for c in r.results)
-        lines.append(f"- {r.claim.text}: **{r.verdict}**. {evidence}")
     return lines
 
 
+# ---------------------------------------------------------------------------------------------- the claims
+
+
+def _interval(e: Estimate) -> str:
+    return f"{e.mean:+.4f} [{e.low:+.4f}, {e.high:+.4f}]"
+
+
+def comparison_text(c: ComparisonResult, confidence: float, several: bool) -> str:
+    """One comparison: the deciding difference and its interval, every seed's own difference, the two rows'
+    means ± seed sd, the secondary metrics, and the verdict (at the corrected level too in a claim of several)."""
+    parts = [f"{c.comparison.describe()}: {c.metric} {describe(c.estimate, confidence)}", f"per seed: {c.per_seed()}",
+             f"{c.rows[0].describe()} vs {c.rows[1].describe()}"]
+    if c.left_out:
+        parts.append("not paired: " + "; ".join(f"{n} seeds {', '.join(map(str, s))}" for n, s in c.left_out.items()))
+    parts += [f"{m} {_interval(e)}" for m, e in c.secondary.items()]
+    against = f" (at {100 * c.against_confidence:.3g} %: {c.against})" if several else ""
+    return "; ".join(parts) + f" -> {c.label}{against}"
+
+
+def claim_lines(results: list[ClaimResult], confidence: float) -> list[str]:
+    lines = []
+    for r in results:
+        if not r.results:
+            lines.append(f"- {r.claim.text}: **{r.verdict}** (needs {', '.join(r.missing)})")
+            continue
+        several = len(r.results) > 1
+        evidence = " | ".join(comparison_text(c, confidence, several) for c in r.results)
+        lines.append(f"- {r.claim.text}: **{r.label}**. {evidence}")
+    return lines
+
+
+def _finite(x: float) -> float | None:
+    """JSON has no inf or nan: None for what could not be estimated (one seed's seed variance, ...)."""
+    return float(x) if np.isfinite(x) else None
+
+
+def _estimate_json(e: Estimate) -> dict:
+    return {"difference": e.mean, "interval": [_finite(e.low), _finite(e.high)], "se": _finite(e.se), "df": e.df,
+            "seeds": e.seeds, "clusters": e.clusters, "seed_variance": _finite(e.seed_variance),
+            "cluster_variance": _finite(e.cluster_variance), "per_seed": list(e.per_seed),
+            "training_noise_included": e.training_noise_included}
+
+
 def claim_json(r: ClaimResult) -> dict:
-    return {"key": r.claim.key, "text": r.claim.text, "verdict": r.verdict, "missing": list(r.missing),
-            "comparisons": [{"comparison": c.comparison.describe(), "metric": c.metric, "difference": c.difference.mean,
-                             "interval": c.difference.interval.as_list(), "images": c.difference.images,
-                             "verdict": c.verdict,
-                             "image_level_interval": c.image_level.interval.as_list() if c.image_level else None,
-                             "secondary": {m: {"difference": d.mean, "interval": d.interval.as_list()}
-                                           for m, d in c.secondary.items()}} for c in r.results]}
+    return {"key": r.claim.key, "text": r.claim.text, "verdict": r.verdict, "label": r.label,
+            "missing": list(r.missing),
+            "comparisons": [{"comparison": c.comparison.describe(), "metric": c.metric, **_estimate_json(c.estimate),
+                             "verdict": c.verdict, "label": c.label, "seeds_paired": list(c.seeds),
+                             "against_confidence": c.against_confidence, "verdict_at_against_confidence": c.against,
+                             "rows": {row.label: {"per_seed": list(row.per_seed), "mean": row.mean,
+                                                  "seed_sd": None if np.isnan(row.seed_sd) else row.seed_sd}
+                                      for row in c.rows},
+                             "seeds_not_paired": {n: list(s) for n, s in c.left_out.items()},
+                             "secondary": {m: _estimate_json(e) for m, e in c.secondary.items()}}
+                            for c in r.results]}
+
+
+def claims_intro(dataset: str, cap: str, clusters: dict[str, int], cfg, confidence: float) -> list[str]:
+    unit = cluster_unit(dataset, cfg.eval.cluster_stretch_m, cfg.eval.cluster_fallback_frames)
+    counts = ", ".join(f"{c} {n}" for c, n in clusters.items())
+    return [f"### {dataset}: the paper's claims", "",
+            f"Decided from abs_rel at {cap} by `pipeline/evaluation/verdict.py`: for every seed and every cluster of "
+            f"test images ({cluster_plural(dataset)}; a cluster: a {unit}; per condition: {counts}) the mean "
+            "per-image difference (paired on the same images; unpaired for one row's challenging vs day images); "
+            f"the {100 * confidence:g} % t interval of their mean adds a seed component (rows paired by train.seed) "
+            "and a cluster component. **holds** / **does not hold** when it excludes 0 on the claimed / other side, "
+            f"**cannot be decided** otherwise and always below {MIN_CLUSTERS} clusters per condition. A claim of "
+            "several comparisons holds when each holds, and does not hold when one goes the other way at the "
+            "Bonferroni-corrected level (shown as `at ... %`). With one seed per row the interval holds test-set "
+            "noise only (`one seed`). Beside each difference: each seed's own difference and each row's mean "
+            "± standard deviation over seeds (means weigh every cluster equally, as the estimate does). a1's "
+            "difference is evidence only (`pipeline/evaluation/claims.py`).", ""]
+
+
+# ---------------------------------------------------------------------------------------------- one dataset
+
+
+def dataset_section(source, dataset: str, rows: dict[str, list[dict]], base_params: dict, cfg,
+                    targets: dict[str, str], confidence: float) -> tuple[list[str], dict]:
+    spec = DATASETS[dataset]
+    cap = f"{spec['cap']}m"
+    present = {role: [r for r in rows[role] if scored_by(r, dataset)] for role in ROLES if role in rows}
+    skipped = sorted(r["name"] for role in rows for r in rows[role] if not scored_by(r, dataset))
+    present = {role: runs for role, runs in present.items() if runs}
+    out: dict = {"dataset": dataset, "cap_m": spec["cap"], "rows": {}, "skipped": skipped}
+    lines = [f"## {dataset}", ""]
+    if not present:
+        return lines + ["No experiment of this benchmark scored this dataset.", ""], out
+    first = (present.get("full") or next(iter(present.values())))[0]
+    metrics0 = first["metrics"][f"metrics/{dataset}.json"]
+    conditions = [c for c in metrics0 if isinstance(metrics0[c], dict) and cap in metrics0[c]]
+    conditions = [spec["day"]] + [c for c in conditions if c != spec["day"]] if spec["day"] in conditions \
+        else conditions
+    ts = source.test_set(first, dataset)
+    out["test_set"] = ts
+    if ts:
+        lines += [test_set_line(ts, conditions), ""]
+    out["rows"] = {role: row_summary(role, runs, dataset, conditions, cap, cfg, base_params, targets.get(role, ""))
+                   for role, runs in present.items()}
+    lines += table_lines(present, out["rows"], dataset, conditions, cap, metrics0, confidence)
+    if skipped:
+        lines += ["", f"Not scored on {dataset} (run with the other dataset's targets only): "
+                  + ", ".join(f"`{n}`" for n in skipped) + "."]
+    tables = role_tables(source, present, dataset)
+    clusters = clusters_per_condition(next(iter(tables.values()))) if tables else {}
+    out["clusters"] = clusters
+    challenging = [c for c in conditions if c != spec["day"]]
+    results = evaluate_claims(paper_claims(challenging, spec["day"], roles=tuple(tables)), tables, spec["cap"],
+                              confidence=confidence)
+    lines += [""] + claims_intro(dataset, cap, clusters, cfg, confidence) + claim_lines(results, confidence)
+    out["claims"] = [claim_json(r) for r in results]
+    cost = shared_cost(first, dataset)
+    out["shared_cost_seconds"] = cost
+    if cost:
+        lines += ["", "Shared stages (run once, cached for every row): "
+                  + ", ".join(f"{k} {v:.0f} s" for k, v in cost.items()) + "."]
+    return lines + [""], out
+
+
+def test_set_line(ts: dict, conditions: list[str]) -> str:
+    parts = []
+    for c in conditions:
+        e = ts.get(c) or ts.get("day-clear" if c == "day" else c) or {}
+        if e:
+            extra = f", {e['span_m'] / 1000:.2f} km of street" if "span_m" in e else f", {e['sequences']} scenes"
+            parts.append(f"{c}: {e['frames']} frames{extra}")
+    return (f"Test set: {'; '.join(parts)}. Training targets per condition: "
+            f"{', '.join(f'{k} {v}' for k, v in ts['train_targets'].items())}.")
+
+
+def role_tables(source, present: dict[str, list[dict]], dataset: str) -> dict[str, pd.DataFrame]:
+    """Role -> the per-image tables of its runs with a ``seed`` column (roles without any table are left out)."""
+    tables = {}
+    for role, runs in present.items():
+        per_seed = {run_seed(r): t for r in runs if (t := source.per_image(r, dataset)) is not None}
+        if per_seed:
+            tables[role] = seeded_table(per_seed)
+    return tables
+
+
+def clusters_per_condition(table: pd.DataFrame) -> dict[str, int]:
+    first_seed = table[table["seed"] == table["seed"].iloc[0]]
+    return {str(c): int(g["cluster"].nunique()) for c, g in first_seed.groupby("condition")}
+
+
+# ---------------------------------------------------------------------------------------------- the report
 
 
 def cost_claim(sections: dict, cfg) -> list[str]:
-    """GCPA's parameters (exact counts) and time (the rows' seconds per step, one run each)."""
+    """GCPA's parameters (exact counts) and time (the rows' seconds per step, mean over their runs)."""
     base_model = dataclasses.replace(cfg.model, gcpa=False)
     with_model = dataclasses.replace(cfg.model, gcpa=True, prompt="gcpa", cgpb=True)
     n0 = parameter_summary(base_model, cfg.pose)["depth_net"]
@@ -368,33 +416,34 @@ def cost_claim(sections: dict, cfg) -> list[str]:
                 rb = rows[b]["train_seconds"] / rows[b]["steps"]
                 ratios.append(f"{ds} {a}/{b} {ra / rb:.2f}x ({ra:.2f} vs {rb:.2f} s/step)")
     if ratios:
-        lines.append("- GCPA costs little time: training seconds per step, one run per row, timed as the queue "
+        lines.append("- GCPA costs little time: training seconds per step, mean over a row's runs, timed as the queue "
                      "ran (not isolated: whatever else ran on the machine is in them): "
-                     + "; ".join(ratios) + ". A single timing per row carries no interval: `bench/train_step_time.py` "
-                     "is the repeated measurement (issue 5 goal: <= 1.10x).")
+                     + "; ".join(ratios) + ". Queue timings carry no interval: `bench/train_step_time.py` "
+                     "is the repeated measurement (goal: <= 1.10x).")
     return lines
 
 
-def header(rows: dict[str, dict]) -> list[str]:
-    """What the rows share: world, training budget, pose regime, scaling (read from their params)."""
+def header(runs: dict[str, dict], rows: dict[str, dict[str, list[dict]]]) -> list[str]:
+    """What the rows share: world, training budget, pose regime, scaling, seeds (read from their params)."""
     def values(key):
-        return sorted({str(dotted_get(r["params"], key)) for r in rows.values()})
+        return sorted({str(dotted_get(r["params"], key)) for r in runs.values()})
 
     profile = values("train.profile")
     steps = sorted({(dotted_get(r["params"], f"train.profiles.{p}.epochs") or 0) *
                     (dotted_get(r["params"], f"train.profiles.{p}.steps_per_epoch") or 0)
-                    for r in rows.values() for p in [dotted_get(r["params"], "train.profile")]})
+                    for r in runs.values() for p in [dotted_get(r["params"], "train.profile")]})
+    per_row = sorted({len(rs) for ds in rows.values() for rs in ds.values() if rs})
     poses = values("pose.source")
     pose_text = {"gt": "the dataset's poses (`pose.source=gt`: RobotCar VO as extracted, nuScenes ego poses), "
                        "not the learned pose net", "learned": "the learned pose net (`pose.source=learned`)"}
-    return ["# Bench claims: Tables 1 and 3 at bench scale, read from their intervals (issue 12)", "",
-            "Generated by `bench/claims.py` from committed DVC experiments; rerun it to rebuild this file "
-            "(the discussion at the end is `reports/bench_claims_notes.md`).", "",
+    return ["# Bench claims: Tables 1 and 3 at bench scale, decided over seeds and clusters of test images", "",
+            "Generated by `bench/claims.py`; rerun it to rebuild this file (the discussion at the end is "
+            "`reports/bench_claims_notes.md`).", "",
             f"- World: synthetic profile {', '.join(values('synth.profile'))} (params.yaml `synth.profiles`), RobotCar "
             f"test stride {', '.join(values('extract.robotcar.test_stride'))}.",
             f"- Training: profile {', '.join(profile)} ({', '.join(str(s) for s in steps)} steps, from scratch: no "
-            "ImageNet weights), one run per row, seed "
-            f"{', '.join(values('train.seed'))}.",
+            f"ImageNet weights); runs per row: {', '.join(map(str, per_row))}; train.seed "
+            f"{', '.join(values(SEED_PARAM))}.",
             "- Poses: " + "; ".join(pose_text.get(p, p) for p in poses) + (
                 ". Labelled as such: the learned regime learns day depth on RobotCar but its night depth is worse than "
                 "with dataset poses (reports/bench_selfsup.md), which would confound every night claim."
@@ -403,16 +452,67 @@ def header(rows: dict[str, dict]) -> list[str]:
             "images translated to day by the CycleGAN's G_B (`eval.test_time_translation=true`, stage "
             "`gan_translate_test`; its training is the day row's, restored from the run cache or retrained "
             "identically). RobotCar only: Table 1 is RobotCar's.",
-            f"- Scoring: {', '.join(values('eval.scaling'))} scaling; intervals: percentile bootstrap over test images "
-            "(consecutive frames are correlated, so they are optimistic; paired differences cancel what two rows "
-            "share).", ""]
+            f"- Scoring: {', '.join(values('eval.scaling'))} scaling.", ""]
+
+
+def parse_roles(items: list[str], ap: argparse.ArgumentParser) -> dict[str, dict[str, list[str]]]:
+    """dataset -> role -> experiment names, from the defaults and ``--role [DATASET:]ROLE=EXP[,EXP...]``."""
+    roles = {ds: {r: [n] for r, n in DEFAULT_ROLES[ds].items()} for ds in DATASETS}
+    for item in items:
+        spec, _, names = item.partition("=")
+        dataset, _, role = spec.rpartition(":")
+        listed = [n for n in names.split(",") if n]
+        if role not in ROLES or not listed or (dataset and dataset not in DATASETS):
+            ap.error(f"--role {item!r}: expected [DATASET:]ROLE=EXPERIMENT[,EXPERIMENT...] with ROLE one of {ROLES} "
+                     f"and DATASET one of {tuple(DATASETS)}")
+        for ds in ([dataset] if dataset else DATASETS):
+            roles[ds][role] = listed
+    return roles
+
+
+def load_rows(source, roles: dict[str, dict[str, list[str]]]) -> tuple[dict, dict, list[str]]:
+    """(experiment -> run, dataset -> role -> runs, the names found nowhere); a role's runs checked to differ in
+    their train.seed only."""
+    available = source.names()
+    loaded: dict[str, dict] = {}
+    rows: dict[str, dict[str, list[dict]]] = {}
+    missing = []
+    for ds, by_role in roles.items():
+        rows[ds] = {}
+        for role, names in by_role.items():
+            found = runs_of_names(names, available)
+            missing += [f"{role}={n}" for n in names if not any(f == n or f.startswith(n + "-s") for f in found)]
+            for name in found:
+                loaded.setdefault(name, source.row(name))
+            rows[ds][role] = [loaded[n] for n in found]
+            try:
+                if found:
+                    check_seed_runs(f"the {role} row", rows[ds][role])
+            except ValueError as e:
+                raise ValueError(f"{e}; name the row's runs explicitly: --role {ds}:{role}=EXP,EXP,...") from e
+    return loaded, rows, sorted(set(missing))
+
+
+def commands(sections: dict) -> list[str]:
+    out, seen = [], set()
+    for sec in sections.values():
+        for role in ROLES:
+            for run in (sec.get("rows", {}).get(role) or {}).get("runs", []):
+                if run["experiment"] not in seen:
+                    seen.add(run["experiment"])
+                    out.append(run["command"])
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--role", action="append", default=[], metavar="[DATASET:]ROLE=EXPERIMENT",
-                    help=f"experiment of a role ({', '.join(ROLES)}), for both datasets or one "
-                         f"(nuscenes:full=EXP); defaults: {DEFAULT_ROLES}")
+    ap.add_argument("--role", action="append", default=[], metavar="[DATASET:]ROLE=EXP[,EXP...]",
+                    help=f"experiments of a role ({', '.join(ROLES)}), for both datasets or one (nuscenes:full=EXP); "
+                         f"each name also takes its NAME-s<seed> runs; defaults: {DEFAULT_ROLES}")
+    ap.add_argument("--from", dest="from_folder", type=Path, default=None,
+                    help="read the runs from this folder (written by --export) instead of the experiment refs")
+    ap.add_argument("--export", type=Path, default=None,
+                    help="also copy every run read (params, metrics, per-image CSVs with clusters, test sets) here")
     ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_claims.md")
     ap.add_argument("--notes", type=Path, default=ROOT / "reports" / "bench_claims_notes.md",
@@ -422,15 +522,7 @@ def main() -> None:
                     help="stage targets a row was queued with (shown in its command line), e.g. "
                          f"'robotcar:md2_day=train@robotcar evaluate@robotcar'; defaults: {DEFAULT_TARGETS}")
     args = ap.parse_args()
-    roles = {ds: dict(DEFAULT_ROLES[ds]) for ds in DATASETS}  # dataset -> role -> experiment
-    for item in args.role:
-        spec, _, name = item.partition("=")
-        dataset, _, role = spec.rpartition(":")
-        if role not in ROLES or not name or (dataset and dataset not in DATASETS):
-            ap.error(f"--role {item!r}: expected [DATASET:]ROLE=EXPERIMENT with ROLE one of {ROLES} and DATASET "
-                     f"one of {tuple(DATASETS)}")
-        for ds in ([dataset] if dataset else DATASETS):
-            roles[ds][role] = name
+    roles = parse_roles(args.role, ap)
     targets = {ds: dict(DEFAULT_TARGETS[ds]) for ds in DATASETS}
     for item in args.targets:
         spec, _, t = item.partition("=")
@@ -439,36 +531,34 @@ def main() -> None:
             targets[ds][role] = t
     cfg = load_params(args.params)
     base_params = yaml.safe_load(args.params.read_text())
-    refs = experiment_refs()
-    loaded = {name: experiment_row(name, refs[name]) for ds in roles.values() for name in ds.values() if name in refs}
-    rows = {ds: {role: loaded[name] for role, name in r.items() if name in loaded} for ds, r in roles.items()}
-    missing = sorted({f"{role}={name}" for r in roles.values() for role, name in r.items() if name not in loaded})
-    confidence, resamples, seed = cfg.eval.confidence, cfg.eval.bootstrap_resamples, cfg.eval.bootstrap_seed
-    lines, sections = header({n: row for n, row in loaded.items()}), {}
-    for dataset in DATASETS:
-        part, data = dataset_section(dataset, rows[dataset], base_params, cfg, targets[dataset], confidence,
-                                     resamples, seed)
-        lines += part
-        sections[dataset] = data
+    default_clusters = (cfg.eval.cluster_stretch_m, cfg.eval.cluster_fallback_frames)
+    try:
+        source = FolderRuns(args.from_folder) if args.from_folder else \
+            ExperimentRuns(lambda params: cluster_params_of(params, default_clusters))
+        loaded, rows, missing = load_rows(source, roles)
+        if args.export:
+            for run in loaded.values():
+                export_run(source, run, [ds for ds in DATASETS if scored_by(run, ds)], args.export)
+        confidence = cfg.eval.confidence
+        lines, sections = header(loaded, rows), {}
+        for dataset in DATASETS:
+            part, data = dataset_section(source, dataset, rows[dataset], base_params, cfg, targets[dataset],
+                                         confidence)
+            lines += part
+            sections[dataset] = data
+    except (ValueError, FileNotFoundError) as e:
+        sys.exit(f"error: {e}")
     lines += ["## Cost of GCPA", ""] + cost_claim(sections, cfg) + [""]
-    lines += ["## Commands", "", "Each row, as queued (the params where it differs from this checkout's params.yaml), "
-              "then `dvc exp run --run-all --jobs 1`:", "", "```"]
-    seen = set()
-    for sec in sections.values():
-        for role in ROLES:
-            r = sec.get("rows", {}).get(role)
-            if r and r["experiment"] not in seen:
-                seen.add(r["experiment"])
-                lines.append(r["command"])
-    lines += ["```", ""]
+    lines += ["## Commands", "", "Each run, as queued (the params where it differs from this checkout's params.yaml), "
+              "then `dvc exp run --run-all --jobs 1`:", "", "```", *commands(sections), "```", ""]
     if missing:
         lines += [f"Experiments not found: {', '.join(missing)}.", ""]
     if args.notes.is_file():
         lines += [args.notes.read_text().rstrip(), ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines))
-    args.json.write_text(json.dumps({"roles": roles, "confidence": confidence, "resamples": resamples,
-                                     "seed": seed, "datasets": sections}, indent=2, default=float) + "\n")
+    args.json.write_text(json.dumps({"roles": roles, "source": str(args.from_folder or "refs/exps"),
+                                     "confidence": confidence, "datasets": sections}, indent=2, default=float) + "\n")
     print("\n".join(lines))
     print(f"wrote {args.out} and {args.json}")
 

@@ -58,3 +58,86 @@ def test_depth_table_lists_every_condition_and_cap_with_baselines():
     day = next(line for line in text.splitlines() if line.startswith("day "))
     assert "0.250" in day and "0.600" in day and "0.300" in day
     assert any(line.startswith("night") and "0.350" in line for line in text.splitlines())
+
+
+# --- report --exps --baseline: configurations of seeds, clusters, the verdict rule ---------------------------
+
+def _seed_entry(rev: str, name: str, gcpa: bool, seed: int) -> dict:
+    params = {"model": {"gcpa": gcpa, "prompt": "gcpa"}, "train": {"data": "translated", "seed": seed}}
+    return {"rev": rev, "name": name, "data": {"params": {"params.yaml": {"data": params}},
+                                               "metrics": {"metrics/robotcar.json": {"data": _metrics(0.2)}}}}
+
+
+def _per_image(effect: float, seed: int, clusters: bool = True):
+    import numpy as np
+    import pandas as pd
+
+    base = np.linspace(0.2, 0.3, 30) + seed / 100  # seed s moves every row alike (shared data order)
+    wobble = np.repeat(np.random.default_rng(seed).normal(0, 0.001, 6), 5) if effect else 0.0
+    table = pd.DataFrame({"frame_id": [str(1000 + i) for i in range(30)], "condition": "night", "cap_m": 60.0,
+                          "abs_rel": base + effect + wobble, "a1": 0.8 - base - effect})
+    return table.assign(cluster=[f"run/{i // 5}" for i in range(30)]) if clusters else table
+
+
+def _baseline_section(monkeypatch, tables: dict, frames: str = "/nonexistent/{dataset}") -> str:
+    from pipeline.config import EvalConfig
+    from pipeline.evaluation import experiments
+    from stages.report import _paired_section
+
+    monkeypatch.setattr(experiments, "per_image_table", lambda rev, path: tables.get(rev))
+    show = [{"rev": "main", "name": "main", "data": {}, "experiments": [{"revs": [
+        _seed_entry("b0", "base", False, 0), _seed_entry("b1", "base-s1", False, 1),
+        _seed_entry("f0", "full", True, 0), _seed_entry("f1", "full-s1", True, 1),
+        _seed_entry("g0", "gcpa-only", True, 0)]}]}]
+    return _paired_section(experiments.experiment_rows(show), "base", "reports/{dataset}_per_image.csv", frames,
+                           EvalConfig(), ["robotcar"])
+
+
+def test_report_baseline_pairs_seed_runs_and_decides_with_clusters(monkeypatch):
+    tables = {"b0": _per_image(0.0, 0), "b1": _per_image(0.0, 1), "f0": _per_image(-0.02, 0),
+              "f1": _per_image(-0.025, 1), "g0": _per_image(0.03, 0)}
+    text = _baseline_section(monkeypatch, tables)
+    full = next(line for line in text.splitlines() if line.startswith("| full | night | 60 m | abs_rel |"))
+    per_seed = [(tables[f"f{s}"]["abs_rel"] - tables[f"b{s}"]["abs_rel"]).mean() for s in (0, 1)]  # -0.0199, -0.0247
+    assert f"seed 0 {per_seed[0]:+.4f}, seed 1 {per_seed[1]:+.4f}" in full and "| 2 x 6 (30) |" in full
+    assert " ± " in full  # both configurations' mean ± seed standard deviation
+    assert full.endswith("| cannot be decided |")  # two seeds: the seed component has 1 df
+    gcpa = next(line for line in text.splitlines() if line.startswith("| gcpa-only | night | 60 m | abs_rel |"))
+    assert "(base seeds 1 unpaired)" in gcpa and gcpa.endswith("| **worse (one seed: test-set noise only)** |")
+    assert not any(line.startswith("| base-s1 ") or line.startswith("| full-s1 ") for line in text.splitlines())
+
+
+def test_report_baseline_labels_old_per_image_csvs_from_the_frames_table_or_says_why_not(monkeypatch, tmp_path):
+    import pandas as pd
+    import pytest
+    import typer
+
+    tables = {rev: _per_image(e, s, clusters=False) for rev, e, s in
+              (("b0", 0.0, 0), ("b1", 0.0, 1), ("f0", -0.02, 0), ("f1", -0.02, 1), ("g0", 0.03, 0))}
+    with pytest.raises(typer.Exit):  # no cluster column and no frames table: a clear error, not a verdict
+        _baseline_section(monkeypatch, tables)
+    frames = tmp_path / "robotcar"
+    frames.mkdir()
+    pose = [1.0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    rows = [{"frame_id": str(1000 + i), "dataset": "robotcar", "split": "test", "role": "target", "sequence": "run",
+             "condition": "night", "timestamp_us": 1_000_000 * i, "T_world_cam": pose[:3] + [25.0 * i] + pose[4:]}
+            for i in range(30)]
+    pd.DataFrame(rows).to_parquet(frames / "frames.parquet")
+    text = _baseline_section(monkeypatch, tables, str(tmp_path / "{dataset}"))
+    full = next(line for line in text.splitlines() if line.startswith("| full | night | 60 m | abs_rel |"))
+    assert "| 2 x 8 (30) |" in full  # 25 m steps, 100 m stretches: 4 frames each -> 8 stretches
+
+
+def test_seed_groups_gather_name_s_seed_runs_and_refuse_mixed_configurations():
+    import pytest
+
+    from pipeline.evaluation.experiments import configuration_of, seed_groups
+
+    assert configuration_of("t3-full-s12") == "t3-full" and configuration_of("b-t3-with-sd") == "b-t3-with-sd"
+    rows = [{"name": "a", "params": {"train": {"seed": 0}, "m": 1}},
+            {"name": "a-s1", "params": {"train": {"seed": 1}, "m": 1}}]
+    assert [r["name"] for r in seed_groups(rows)["a"]] == ["a", "a-s1"]
+    with pytest.raises(ValueError, match="differs from a in more than train.seed: m"):
+        seed_groups(rows[:1] + [{"name": "a-s1", "params": {"train": {"seed": 1}, "m": 2}}])
+    with pytest.raises(ValueError, match="repeat a train.seed"):
+        seed_groups(rows[:1] + [{"name": "a-s1", "params": {"train": {"seed": 0}, "m": 1}}])

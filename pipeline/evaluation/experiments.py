@@ -3,13 +3,19 @@
 Each experiment row shows the ablation switches (the params of paper Tables 1, 3 and 4) and the
 headline metrics of every dataset's ``metrics/<dataset>.json`` (abs_rel and a1 per condition at each
 cap), plus the two trivial baselines of the workspace, so a row is never read without its floor.
+
+Seeds: the runs of one configuration with several training seeds are named ``<name>-s<seed>``
+(:data:`SEED_SUFFIX`; ``<name>`` itself may be one of them), e.g. ``dvc exp run --queue -n t3-full-s1
+-S train.seed=1``. :func:`seed_groups` gathers them (the seed is read from each run's ``train.seed``,
+never from the name) and refuses a group whose runs differ in any other param or repeat a seed.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping, Sequence
 
 #: params that define the ablation rows (Table 1 train data, Table 3, Table 4, pose and budget)
 SWITCHES = ("train.data", "model.gcpa", "model.prompt", "model.cgpb", "loss.sd_weight", "loss.velocity_weight",
@@ -41,6 +47,80 @@ def per_image_table(rev: str, path: str):
     if out.returncode != 0:
         return None
     return pd.read_csv(io.StringIO(out.stdout))
+
+
+#: an experiment named ``<configuration>-s<seed>`` is one seed's run of ``<configuration>``
+SEED_SUFFIX = re.compile(r"^(?P<configuration>.+)-s(?P<seed>[0-9]+)$")
+SEED_PARAM = "train.seed"
+
+
+def configuration_of(name: str) -> str:
+    """The configuration an experiment name is a run of: ``t3-full-s2`` -> ``t3-full``; other names as they are."""
+    match = SEED_SUFFIX.match(name)
+    return match["configuration"] if match else name
+
+
+def flat_params(tree: Mapping, prefix: str = "") -> dict[str, Any]:
+    """``{"a.b": value}`` of a nested params tree (an empty mapping is a value)."""
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping) and v:
+            out.update(flat_params(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def check_seed_runs(name: str, runs: Sequence[dict]) -> None:
+    """ValueError when the runs (rows with ``name`` and ``params``) of configuration ``name`` repeat a
+    ``train.seed`` or differ in any other param."""
+    seeds = [dotted_get(r["params"], SEED_PARAM) for r in runs]
+    if len(set(map(str, seeds))) != len(seeds):
+        raise ValueError(f"the runs of {name} ({', '.join(r['name'] for r in runs)}) repeat a {SEED_PARAM}: {seeds}")
+    first = {k: v for k, v in flat_params(runs[0]["params"]).items() if k != SEED_PARAM}
+    for run in runs[1:]:
+        other = {k: v for k, v in flat_params(run["params"]).items() if k != SEED_PARAM}
+        differ = sorted(k for k in set(first) | set(other) if first.get(k) != other.get(k))
+        if differ:
+            raise ValueError(f"{run['name']} is a run of {name} but differs from {runs[0]['name']} in more than "
+                             f"{SEED_PARAM}: {', '.join(differ[:5])}")
+
+
+def seed_groups(rows: Sequence[dict]) -> dict[str, list[dict]]:
+    """Configuration name -> its runs (rows with ``name`` and ``params``), in the rows' order (module docstring),
+    each group checked by :func:`check_seed_runs`."""
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(configuration_of(str(row["name"])), []).append(row)
+    for name, runs in groups.items():
+        check_seed_runs(name, runs)
+    return groups
+
+
+def seeded_table(tables: Mapping[Any, Any]):
+    """One per-image table of several runs: ``{seed: table}`` concatenated with a ``seed`` column."""
+    import pandas as pd
+
+    return pd.concat([t.assign(seed=seed) for seed, t in tables.items()], ignore_index=True)
+
+
+def with_clusters(table, clusters: Mapping[str, Any] | None, source: str):
+    """``table`` with a ``cluster`` column: its own when it has one, else from ``clusters`` (frame id -> label,
+    e.g. :func:`pipeline.evaluation.clusters.read_frame_clusters`); ValueError naming ``source`` when neither
+    labels every image."""
+    if "cluster" in table.columns:
+        return table
+    if clusters is None:
+        raise ValueError(f"{source} has no `cluster` column (evaluate writes it; this table predates it) and no "
+                         "frames table to label its test images was given")
+    ids = table["frame_id"].astype(str)
+    missing = sorted(set(ids) - set(map(str, clusters)))
+    if missing:
+        raise ValueError(f"{source} has no `cluster` column and the frames table labels none of {len(missing)} of "
+                         f"its test images (e.g. {missing[0]}): not the frames it was evaluated on")
+    labels = {str(k): v for k, v in clusters.items()}
+    return table.assign(cluster=[labels[i] for i in ids])
 
 
 def dotted_get(tree: dict, dotted: str) -> Any:
