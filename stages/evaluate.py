@@ -24,6 +24,7 @@ def metrics_document(result) -> dict:
         "intervals": result.intervals,
         **({"pose": result.pose} if result.pose else {}),
         **({"test_time_translation": result.test_time_translation} if result.test_time_translation else {}),
+        **({"prompt": result.prompt} if result.prompt else {}),
     }
 
 

@@ -28,6 +28,11 @@ Baselines (same layout, always median-scaled: they have no scale of their own):
   estimated is recorded under ``baselines["mean_depth"]["estimate"]``: ``cell_px``, ``cluster_unit`` and
   ``clusters`` (per condition).
 
+GCPA models also get ``prompt`` (:mod:`pipeline.evaluation.prompt_eval`): the prompt module's selection
+figures per condition, recorded while the test images go through the net (the predictions are the same
+with or without), and how far each condition's prompt mix is from the day images'. A net without GCPA (the
+baseline decoder, PGM+PIM, Monodepth2 weights) gets none ({}).
+
 Also: abs_rel per GT-distance bin (``eval.bins_m``) at the largest cap, pixel-pooled within a bin; one row
 per (image, cap) for the model; and a few (input, prediction, GT) samples per condition, evenly spaced
 over the condition's frames, for the qualitative figure.
@@ -63,9 +68,11 @@ from pipeline.evaluation.metrics import (
     scored,
 )
 from pipeline.evaluation.pose_eval import evaluate_pose, load_pose_model
+from pipeline.evaluation.prompt_eval import PromptEvaluation
 from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
 from pipeline.evaluation.test_time import apply_test_time_translation
 from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
+from pipeline.models.prompt_diagnostics import recording
 from pipeline.utils.device import resolve_device
 from pipeline.utils.hashing import stable_seed
 
@@ -102,7 +109,7 @@ class EvaluationResult:
     metrics: dict  # {condition: {"40m": {metric: value}, ..., "counts": {...}}}
     baselines: dict  # {"flat": <same layout>, "mean_depth": <same layout>} (mean_depth only when enabled)
     bins: list[dict]  # condition, bin_low, bin_high, abs_rel, pixels (largest cap, model)
-    per_image: list[dict]  # frame_id, condition, cap_m, metrics, ratio, valid_pixels (model)
+    per_image: list[dict]  # frame_id, condition, cap_m, metrics, ratio, valid_pixels, cluster (model)
     samples: list[QualitativeSample]
     model: dict = field(default_factory=dict)  # model meta (pipeline.evaluation.inference.load_depth_model)
     notes: list[str] = field(default_factory=list)
@@ -110,6 +117,8 @@ class EvaluationResult:
     intervals: dict = field(default_factory=dict)  # how the "ci" blocks were drawn: confidence, resamples, seed
     # {condition: {target, images, checkpoint_sha256}} when the test images were translated to day (test_time.py)
     test_time_translation: dict = field(default_factory=dict)
+    # GCPA's prompt figures per condition and the mix distances (prompt_eval.py); {} without a GCPA module
+    prompt: dict = field(default_factory=dict)
 
 
 class MeanDepthPrior:
@@ -201,7 +210,8 @@ def evaluate_predictions(
     """Score ``(frame_id, depth at GT resolution)`` pairs (any order, each test frame exactly once).
 
     ``clusters`` (frame id -> cluster label, :func:`pipeline.evaluation.clusters.read_frame_clusters`) is
-    needed for the mean-depth baseline (``eval.mean_depth_baseline``)."""
+    needed for the mean-depth baseline (``eval.mean_depth_baseline``); it also labels each per-image row
+    (``cluster``, which the verdicts of ``claims.py`` / ``report --baseline`` read)."""
     if isinstance(protocol, str):
         protocol = get_protocol(protocol, test_set.dataset)
     protocol.check_crop(test_set.crop)
@@ -246,7 +256,8 @@ def evaluate_predictions(
                 row = model.add(frame.condition, cap, selection)
                 if row is not None:
                     per_image.append({"frame_id": frame_id, "condition": frame.condition, "cap_m": cap,
-                                      **{k: row[k] for k in (*METRIC_NAMES, "ratio", "valid_pixels")}})
+                                      **{k: row[k] for k in (*METRIC_NAMES, "ratio", "valid_pixels")},
+                                      "cluster": None if clusters is None else clusters.get(frame_id)})
                 if cap == largest and selection is not None:
                     ratio_largest = selection.ratio
                     sums, counts = binned_abs_rel_sums(selection.gt, selection.pred, cfg.bins_m)
@@ -308,14 +319,17 @@ def _score_baselines(baselines: dict, prior: Optional[MeanDepthPrior], clusters:
 
 
 def predict_test_set(net: torch.nn.Module, meta: dict, test_set: TestSet, resize: str,
-                     batch_size: int) -> Iterator[tuple[str, np.ndarray]]:
-    """``(frame_id, depth at GT resolution)`` for every test frame, ``batch_size`` images per forward pass."""
+                     batch_size: int, prompts: Optional[PromptEvaluation] = None) -> Iterator[tuple[str, np.ndarray]]:
+    """``(frame_id, depth at GT resolution)`` for every test frame, ``batch_size`` images per forward pass;
+    ``prompts`` (the net's GCPA being recorded) takes each batch's prompt figures."""
     frames = test_set.frames
     size = tuple(meta["size"])
     for start in range(0, len(frames), batch_size):
         batch = frames[start:start + batch_size]
         images = torch.from_numpy(np.stack([load_image(f.image, size) for f in batch]))
         disparity = predict_disparity(net, images, meta["min_depth"], meta["max_depth"])
+        if prompts is not None:
+            prompts.add_batch([f.frame_id for f in batch], [f.condition for f in batch])
         for frame, disp in zip(batch, disparity):
             yield frame.frame_id, to_gt_resolution(disp, test_set.gt_size, resize)
 
@@ -360,10 +374,12 @@ def run_evaluation(
     net = net.to(resolve_device(device))
     log(f"{len(test_set.frames)} test frames ({', '.join(f'{c}: {len(test_set.of(c))}' for c in test_set.conditions)})"
         f", protocol {protocol.name}, scaling {cfg.scaling}, model {meta['kind']} {meta['size'][0]}x{meta['size'][1]}")
-    predictions = predict_test_set(net, meta, test_set, protocol.resize, cfg.batch_size)
-    clusters = read_frame_clusters(frames_dir, cfg.cluster_stretch_m, cfg.cluster_fallback_frames) \
-        if cfg.mean_depth_baseline else None
-    result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress, clusters=clusters)
+    clusters = read_frame_clusters(frames_dir, cfg.cluster_stretch_m, cfg.cluster_fallback_frames)
+    with recording(net) as recorder:  # a GCPA net's prompt figures, taken batch by batch (none otherwise)
+        prompts = None if recorder is None else PromptEvaluation(recorder, test_set.conditions)
+        predictions = predict_test_set(net, meta, test_set, protocol.resize, cfg.batch_size, prompts)
+        result = evaluate_predictions(test_set, predictions, cfg, protocol, progress=progress, clusters=clusters)
+    result.prompt = prompts.summary(cfg, clusters) if prompts is not None else {}
     result.model = meta
     result.notes = _model_notes(meta, test_set) + result.notes + [
         f"test-set size differs from the published one: {w}" for w in test_set.count_warnings]

@@ -239,6 +239,61 @@ def _pose_table(result: EvaluationResult) -> list[str]:
             *_table(header, rows), ""]
 
 
+def _sig(value: Optional[float]) -> str:
+    """Four significant digits (the prompt figures span 1e-4 to 1e1), "–" for None."""
+    return "–" if value is None else f"{value:.4g}"
+
+
+def _prompt_tables(result: EvaluationResult) -> list[str]:
+    """GCPA's prompt selection per condition and the day-vs-other mix distances (absent without GCPA)."""
+    prompt = result.prompt
+    if not prompt:
+        return []
+    scale = prompt["scale"]
+    lines = ["## Prompt selection (GCPA, over the test images)", "",
+             f"Each image mixes the {prompt['prompts']} prompts with softmax weights per head ({prompt['heads']} "
+             f"heads); the learnable scale s (the paper's 1/tau) is {_sig(scale['mean'])} (heads "
+             f"{_sig(scale['min'])} to {_sig(scale['max'])}), so the logit range is at most 2s. Entropy at its "
+             "maximum and a top weight near 1/N: every image gets the uniform mix. Std columns: across the "
+             "condition's images; path: what the prompts add to the feature (Conv1x1 of the mixed values); "
+             "feature: what it is added to. A path std well below the feature std: the prompts add a near-constant "
+             "bias.", "", *_prompt_condition_table(prompt), ""]
+    if prompt["mix_distance"]:
+        reference = BLOCK_TITLE.get(prompt["reference"], prompt["reference"])
+        lines += [f"Mix distance: total variation between the mean mixes of {reference} and each condition (per "
+                  f"head, averaged; 0 = the same mix), its {100 * result.intervals.get('confidence', 0.95):g} % "
+                  f"bootstrap interval over {prompt['resampled']}, and the chance level: that quantile of the "
+                  "distance when the pooled clusters are shuffled between the two conditions (p: the share of "
+                  "shuffles that reach the observed distance; few clusters cannot give a small p). A distance "
+                  "within the chance level is no evidence that the prompt mix depends on the condition.", "",
+                  *_prompt_distance_table(prompt), ""]
+    return lines
+
+
+def _prompt_condition_table(prompt: dict) -> list[str]:
+    header = ["Condition", "Images", f"Entropy (max {_sig(prompt['entropy_max'])})",
+              f"Top weight (uniform {_sig(1 / prompt['prompts'])})", "Logit range", "Weights std", "Mean mix",
+              "Path mean abs", "Path std", "Feature mean abs", "Feature std", "Path std / path mean abs",
+              "Path std / feature std"]
+    rows = [[BLOCK_TITLE.get(c, c), str(b["images"]), _sig(b["entropy"]), _sig(b["top_weight"]),
+             _sig(b["logit_range"]), _sig(b.get("weights_std")), " ".join(_fmt(v) for v in b["mean_weights"]),
+             _sig(b["path_abs"]), _sig(b.get("path_std")), _sig(b["feature_abs"]), _sig(b.get("feature_std")),
+             _sig(b.get("path_std_to_path_abs")), _sig(b.get("path_std_to_feature_std"))]
+            for c, b in prompt["conditions"].items()]
+    return _table(header, rows)
+
+
+def _prompt_distance_table(prompt: dict) -> list[str]:
+    reference = BLOCK_TITLE.get(prompt["reference"], prompt["reference"])
+    header = ["Condition", f"Mix distance to {reference} [interval]", "Chance level", "p", "Smallest possible p",
+              "Clusters (reference / this)"]
+    rows = [[BLOCK_TITLE.get(c, c), f"{_sig(d['total_variation'])} [{_sig(d['ci'][0])}, {_sig(d['ci'][1])}]",
+             _sig(d["null_high"]), _sig(d["p_value"]), _sig(d.get("p_min")),
+             f"{d['clusters'][0]} / {d['clusters'][1]}"]
+            for c, d in prompt["mix_distance"].items()]
+    return _table(header, rows)
+
+
 def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, data_label: str) -> str:
     protocol = get_protocol(result.protocol)
     ours_label = f"ours (this run, {data_label})"
@@ -266,6 +321,7 @@ def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, da
         _nuscenes_tables(result, model_meta, ours_label)
     lines += _counts_table(result)
     lines += _pose_table(result)
+    lines += _prompt_tables(result)
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -342,7 +398,7 @@ def bins_table(result: EvaluationResult) -> pd.DataFrame:
 
 
 def per_image_table(result: EvaluationResult) -> pd.DataFrame:
-    columns = ["frame_id", "condition", "cap_m", *METRIC_NAMES, "ratio", "valid_pixels"]
+    columns = ["frame_id", "condition", "cap_m", *METRIC_NAMES, "ratio", "valid_pixels", "cluster"]
     return pd.DataFrame(result.per_image, columns=columns)
 
 

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
-NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "notes", "pose", "intervals")
+NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "notes", "pose", "intervals", "prompt",
+                  "test_time_translation")
+#: how the header names a model without a prompt module (the baseline decoder, Monodepth2 weights)
+NO_PROMPT_MODULE = "none (baseline decoder)"
 #: entries of a condition block that are not a cap's metrics
 NOT_CAPS = ("counts", "ci")
 
@@ -15,8 +18,9 @@ def depth_table(name: str, metrics: dict) -> str:
     head = (f"{'condition':<11} {'cap':>4} " + " ".join(f"{m:>8}" for m in METRICS)
             + f"  {'abs_rel 95% CI':>16}   flat abs_rel  mean abs_rel")
     model = metrics.get("model") or {}
-    desc = ", ".join(f"{k} {model[k]}" for k in ("prompt_module", "pose_source", "train_data", "profile", "steps")
-                     if k in model)
+    shown = {**model, "prompt_module": model.get("prompt_module") or NO_PROMPT_MODULE} if model else {}
+    desc = ", ".join(f"{k} {shown[k]}" for k in ("prompt_module", "pose_source", "train_data", "profile", "steps")
+                     if k in shown)
     lines = [f"== {name} ({desc}) ==" if desc else f"== {name} ==", head]
     base = metrics.get("baselines") or {}
     for cond, caps in metrics.items():

@@ -29,6 +29,8 @@ N=5 with 8x16 prompts: 1,102,296 (N=3: 1,036,760; without CGPB: 968,920).
 
 from __future__ import annotations
 
+from typing import Callable, Optional
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -39,6 +41,10 @@ from pipeline.config.model import ModelConfig
 LN_EPS = 1e-5
 #: depth-wise kernel of the 2-D (3x3) and 3-D (1x3x3) convs (Eq. 10-11)
 DW_KERNEL = 3
+#: what a GCPA forward shows an observer (``GCPA.observer(name, tensor)``, tensors detached): the prompt-selection
+#: weights softmax(Q K^T * tau) (B, k, 1, N) of Eq. 12, the feature F it receives (B, C, H, W) and the prompt path
+#: Conv1x1(attn V) (B, C, H, W) that Eq. 12 adds to F (pipeline.models.prompt_diagnostics)
+OBSERVED = ("weights", "feature", "path")
 
 
 def dwconv2d(channels: int) -> nn.Conv2d:
@@ -125,6 +131,12 @@ class GCPA(nn.Module):
         self.project_out = nn.Conv2d(channels, channels, 1, bias=False)
         self.norm_ffn = LayerNorm2d(channels)
         self.ffn = GDFN(channels, cfg.ffn_expansion)
+        #: None (the default: nothing is kept) or a callable given each of OBSERVED per forward
+        self.observer: Optional[Callable[[str, torch.Tensor], None]] = None
+
+    def _observe(self, name: str, tensor: torch.Tensor) -> None:
+        if self.observer is not None:
+            self.observer(name, tensor.detach())
 
     def prompt_parameter(self) -> nn.Parameter:
         """The learnable prompts P, (1, C, N, Hp, Wp)."""
@@ -153,13 +165,17 @@ class GCPA(nn.Module):
         key, value = tokens(key), tokens(value)
         q, key = F.normalize(q, dim=-1), F.normalize(key, dim=-1)
         attn = torch.softmax((q @ key.transpose(-2, -1)) * self.temperature, dim=-1)  # (B, k, 1, N)
+        self._observe("weights", attn)
         return (attn @ value).reshape(b, c, h, w)
 
     def forward(self, feature: torch.Tensor) -> torch.Tensor:
         prompts = self.resized_prompts(tuple(feature.shape[-2:]))
         if self.cgpb is not None:
             prompts = self.cgpb(prompts, feature)  # Eq. 11
-        x = self.project_out(self.attention(feature, prompts)) + feature  # Eq. 12
+        path = self.project_out(self.attention(feature, prompts))
+        self._observe("feature", feature)
+        self._observe("path", path)
+        x = path + feature  # Eq. 12
         return x + self.ffn(self.norm_ffn(x))  # Eq. 13 (pre-norm residual)
 
     def parameter_breakdown(self) -> dict[str, int]:

@@ -353,7 +353,8 @@ def _train(params, dataset, data: TrainingData, nets: Nets, run: Progress, loade
     try:
         for batch in loader:
             batch = _to_device(batch, device, _channels_last(params, device))
-            outs = _apply_step(params, nets, batch, step, info, device, autocast, ckpt_path, run)
+            outs = _apply_step(params, nets, batch, step, info, device, autocast, ckpt_path, run,
+                               diagnose=info.is_main and _logged(prof, data, step + 1))
             epoch, step = step // data.n_batches, step + 1
             images += batch["hard"].shape[0] * info.world
             window.append(outs.logs)
@@ -374,14 +375,16 @@ def _train(params, dataset, data: TrainingData, nets: Nets, run: Progress, loade
 
 
 def _apply_step(params: Params, nets: Nets, batch: dict, step: int, info, device, autocast, ckpt_path: Path,
-                run: Progress):
-    """One optimisation step: losses (under ``autocast``), backward, a finiteness check, Adam, the teacher."""
+                run: Progress, diagnose: bool = False):
+    """One optimisation step: losses (under ``autocast``), backward, a finiteness check, Adam, the teacher.
+    ``diagnose``: the step is logged, so its logs also get the diagnostics that cost a little (prompt figures)."""
     cfg = params.train
     gen = torch.Generator(device=device).manual_seed(stable_seed(cfg.seed, "noise", step, info.rank))
     with autocast:
         outs = training_losses(batch, nets.depth_train, nets.pose_train, params.model, params.loss,
                                params.pose.source, gen,
-                               easy_net=nets.teacher if nets.teacher is not None else nets.depth, step=step)
+                               easy_net=nets.teacher if nets.teacher is not None else nets.depth, step=step,
+                               diagnose=diagnose)
     nets.optimizer.zero_grad(set_to_none=True)
     outs.loss.backward()  # (under torchrun this all-reduces: every rank sees non-finite gradients)
     grad_norm = gradient_norm(nets.optimizer)
@@ -396,8 +399,9 @@ def _apply_step(params: Params, nets: Nets, batch: dict, step: int, info, device
 
 def _log(live, prof, data: TrainingData, nets: Nets, run: Progress, step: int, epoch: int, window: list[dict],
          batch: dict, outs) -> list[dict]:
-    """dvclive metrics (means over the window since the last log) and depth previews; returns the new window."""
-    if step % prof.log_every == 0 or step == data.total_steps:
+    """dvclive metrics (means over the window since the last log; a key only some steps log, e.g. the prompt
+    figures of the logged step, is the mean over those) and depth previews; returns the new window."""
+    if _logged(prof, data, step):
         mean = {k: float(np.mean([w[k] for w in window if k in w])) for k in window[-1]}
         lr = nets.optimizer.param_groups[0]["lr"]
         run.history.append({"step": step, "epoch": epoch, "lr": lr, **mean})
@@ -410,6 +414,11 @@ def _log(live, prof, data: TrainingData, nets: Nets, run: Progress, step: int, e
     if step % prof.preview_every == 0 or step == data.total_steps:
         live.log_image(f"depth/{step:06d}.png", preview(batch["hard"][0], outs.disp[0]))
     return window
+
+
+def _logged(prof, data: TrainingData, step: int) -> bool:
+    """Whether dvclive logs when ``step`` steps are done: every ``log_every`` and at the last step."""
+    return step % prof.log_every == 0 or step == data.total_steps
 
 
 def _summary(params, dataset, data: TrainingData, nets: Nets, run: Progress, step: int, images: int,

@@ -19,6 +19,10 @@
   ``loss.velocity_start_step`` on (before it the term is logged but not added: issue 11 found that a
   term on from step 0 grows ``|t|`` along the untrained net's direction, which then stays ~40° off), its
   weight ramped up linearly over ``loss.velocity_ramp_steps``.
+- With ``diagnose`` (the loop asks on the steps it logs) the prompt selection of the hard pass's GCPA
+  module is added to the logs under ``prompt/`` (:mod:`pipeline.models.prompt_diagnostics`: entropy, top
+  weight, scale, the prompt path's variation across the batch); observing changes nothing computed, and
+  a net without GCPA (baseline decoder, PGM+PIM) logs none of them.
 """
 
 from __future__ import annotations
@@ -39,12 +43,14 @@ from pipeline.losses import (
     self_distillation_loss,
     velocity_loss,
 )
+from pipeline.models.prompt_diagnostics import LOG_GROUP as PROMPT_GROUP
+from pipeline.models.prompt_diagnostics import recording, step_logs
 from pipeline.train.teacher import batch_statistics_only
 
 #: source slots of a sample: index into the (target, prev, next) stack -> Monodepth2 frame id
 SOURCES = {1: -1, 2: 1}
 #: log groups that are diagnostics, not loss terms (the loop logs them under their own names)
-DIAGNOSTIC_GROUPS = ("pose", "depth", "automask")
+DIAGNOSTIC_GROUPS = ("pose", "depth", "automask", PROMPT_GROUP)
 #: the depth head's sigmoid counts as saturated beyond these: s(1 - s) < 1 % of its maximum 1/4 (with
 #: depth in [0.1, 100] m: nearer than 0.1003 m or farther than ~36 m)
 SIGMOID_SATURATED = (0.0025, 0.9975)
@@ -87,14 +93,17 @@ def training_losses(
     generator: torch.Generator | None = None,
     easy_net=None,
     step: int = 0,
+    diagnose: bool = False,
 ) -> StepOutput:
     """The total loss of one batch (already on the device). ``easy_net``: the module to run the easy
     branch with (the unwrapped net under DDP); defaults to ``depth_net``. ``step``: the number of steps taken
-    before this one (schedules the velocity term: ``LossConfig.velocity_weight_at``)."""
+    before this one (schedules the velocity term: ``LossConfig.velocity_weight_at``). ``diagnose``: also log
+    the GCPA prompt figures of the hard pass (module docstring)."""
     easy = batch["easy"]
     target, height, width = easy[:, 0], easy.shape[-2], easy.shape[-1]
     translated = batch["translated"]
-    disps = depth_net(batch["hard"])
+    with recording(depth_net, enabled=diagnose) as prompt_recorder:
+        disps = depth_net(batch["hard"])
     use_sd = loss_cfg.sd_weight > 0 and bool(translated.any())
     easy_disps = None
     if use_sd:
@@ -103,7 +112,7 @@ def training_losses(
         with torch.no_grad(), stats:
             easy_disps = teacher(batch["easy_aug"][:, 0])
     poses, translations = source_poses(batch, pose_net, pose_source)
-    logs: dict[str, float] = {}
+    logs: dict[str, float] = step_logs(prompt_recorder)
     if pose_source != "gt" and "T_world_cam" in batch:
         logs |= learned_pose_diagnostics(poses, batch["T_world_cam"])
     sources = [easy[:, s] for s in SOURCES]
