@@ -1,59 +1,68 @@
-"""Rendering of the synthetic world under three conditions, from one world model.
+"""Rendering of the synthetic world under four conditions, from one world model and one camera model.
 
-* ``day-clear``: sun (Lambert) + sky ambient.  View-independent, so photometric constancy holds.
-* ``night``: very low ambient, street lamps (point lights), the ego car's headlights (spot lights
-  that move with the camera, so the appearance of a surface changes from frame to frame as at real
-  night), lit windows and car lamps, bloom/glow, lens flare and sensor noise.
-* ``day-rain``: overcast ambient, a darker wet road that mirrors the scene (traced exactly with the
-  scene reflected in the road plane), rain streaks, water droplets on the lens, slight blur.
+The image is formed as a camera forms it, in physical units:
 
-Geometry is rendered at ``render_scale`` of the native size and upsampled (images bilinearly; depth
-through inverse depth, which is exact inside planar facets, and nearest at discontinuities); lens and
-sensor effects are then added at native resolution.
+1. **Scene radiance** (linear HDR, cd/m^2): exact ray casting (:mod:`raytrace`), surface attributes
+   (:mod:`surfaces`), light from the sun, the sky, street lamps and headlights with shadow rays
+   (:mod:`lighting`, :mod:`shadows`), emitters (lamp bulbs, headlights, tail lights, lit windows), wet-ground
+   reflections, spray and haze (:mod:`weather`).
+2. **Optics**: motion blur along the exact ego-motion flow over the exposure (:mod:`motion`), falling rain
+   drops, drops on the lens, glare and ghosts (:mod:`optics`).
+3. **Sensor** (:mod:`sensor`): auto-exposure, photo-electrons, shot and read noise, gain, saturation,
+   quantisation and the display transfer to 8 bits.
+
+Conditions (:data:`lighting.LIGHTING`): ``day-clear`` (sun with shadows, blue sky), ``night`` (sodium street
+lamps, headlights, lit windows, sky glow), ``day-rain`` (overcast, wet ground, rain, headlights on) and
+``night-rain`` (night lighting with wet ground and rain: nuScenes' rainy nights).  The same sensor and lens
+serve every condition: what changes is the light, so the exposure (and with it motion blur and noise)
+follows from the scene.
+
+Geometry and light are computed at ``render_scale`` of the native size; the radiance image is upsampled
+bilinearly and depth through inverse depth (exact inside planar facets, nearest at discontinuities) before
+the sensor, so noise and quantisation are per native pixel.  The GT depth is that of the frame time (the
+middle of the exposure).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
+from pipeline.config.synth import RenderConfig
+from pipeline.synthetic import lighting as L
 from pipeline.synthetic import world as W
-from pipeline.synthetic.noise import fbm
+from pipeline.synthetic.motion import motion_blur
+from pipeline.synthetic.optics import apply_drops, draw_emitters, glare, lens_drops, project_emitters
 from pipeline.synthetic.raytrace import GROUND, SKY, trace_camera
+from pipeline.synthetic.sensor import (
+    ADC_MAX,
+    FULL_WELL_E,
+    capture,
+    display,
+    electrons,
+    incident_exposure,
+    meter,
+    snr,
+)
 from pipeline.synthetic.surfaces import Surface, surfaces
+from pipeline.synthetic.weather import (
+    PUDDLE_ROUGHNESS_RAD,
+    WET_DARKENING,
+    WET_ROUGHNESS_RAD,
+    combine_wet,
+    glossy_blur,
+    haze,
+    puddles,
+    rain_streaks,
+    spray,
+)
 
-CONDITIONS = ("day-clear", "night", "day-rain", "night-rain")  # night-rain: nuScenes rainy nights (condition night)
+CONDITIONS = tuple(L.LIGHTING)
 MAX_VIEW_DISTANCE_M = 160.0
-
-
-@dataclass(frozen=True)
-class Look:
-    """Lighting constants of one condition (display-referred intensities)."""
-
-    ambient: float
-    ambient_tint: tuple[float, float, float]
-    sun: float
-    haze_distance_m: float
-    haze_colour: tuple[float, float, float]
-
-
-LOOKS = {
-    "day-clear": Look(0.50, (0.92, 0.96, 1.0), 0.62, 900.0, (0.78, 0.83, 0.90)),
-    "night": Look(0.030, (0.55, 0.65, 1.0), 0.0, 260.0, (0.02, 0.02, 0.03)),
-    "day-rain": Look(0.66, (0.90, 0.93, 0.97), 0.0, 170.0, (0.60, 0.62, 0.64)),
-}
-SUN_DIRECTION = np.array([np.cos(0.66) * np.cos(0.9), np.cos(0.66) * np.sin(0.9), np.sin(0.66)])
-SUN_COLOUR = np.array([1.0, 0.95, 0.86], np.float32)
-LAMP_INTENSITY, LAMP_COLOUR = 24.0, np.array([1.0, 0.76, 0.48], np.float32)
-HEADLIGHT_INTENSITY, HEADLIGHT_COLOUR = 70.0, np.array([1.0, 0.97, 0.90], np.float32)
-# Ego headlights in the ego frame (x forward, y left, z up), beam pitched down slightly.
-HEADLIGHT_POSITIONS = ((1.6, 0.72, 0.65), (1.6, -0.72, 0.65))
-HEADLIGHT_PITCH_RAD = 0.045
-HEADLIGHT_CONE_COS = (np.cos(np.radians(30.0)), np.cos(np.radians(9.0)))  # outer, inner
-WET_DARKENING = 0.55
-SENSOR_READ_NOISE, SENSOR_SHOT_NOISE = 0.014, 0.028
+EMITTER_DEPTH_TOLERANCE_M = 0.3  # an emitter on a surface is in front of it by less than this
+_WET_MATERIALS = (W.ASPHALT, W.PAVEMENT)
 
 
 def scaled_intrinsics(k: np.ndarray, scale: float) -> np.ndarray:
@@ -64,93 +73,6 @@ def scaled_intrinsics(k: np.ndarray, scale: float) -> np.ndarray:
     ks[0, 2] = (k[0, 2] + 0.5) * scale - 0.5
     ks[1, 2] = (k[1, 2] + 0.5) * scale - 0.5
     return ks
-
-
-def _smoothstep(e0, e1, x):
-    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
-    return t * t * (3 - 2 * t)
-
-
-def sky_colour(condition: str, dirs: np.ndarray) -> np.ndarray:
-    """Sky radiance as a function of direction only (infinitely far)."""
-    up = np.clip(dirs[:, 2], -0.2, 1.0)
-    e = np.sqrt(np.clip(up, 0.0, 1.0))[:, None]
-    dz = np.maximum(up, 0.03)
-    cx, cy = dirs[:, 0] / dz, dirs[:, 1] / dz
-    if condition == "day-clear":
-        base = (1 - e) * np.array([0.80, 0.85, 0.93]) + e * np.array([0.32, 0.52, 0.86])
-        cloud = _smoothstep(0.5, 0.75, fbm(cx * 0.9, cy * 0.9, 41, 5))[:, None]
-        return (base * (1 - 0.8 * cloud) + 0.95 * 0.8 * cloud).astype(np.float32)
-    if condition == "night":
-        glow = np.exp(-np.clip(up, 0, 1) * 7.0)[:, None] * np.array([0.07, 0.045, 0.02])
-        return (np.array([0.008, 0.010, 0.025]) + glow).astype(np.float32)
-    grey = 0.64 + 0.10 * (fbm(cx * 0.5, cy * 0.5, 42, 4) - 0.5)
-    return np.stack([grey, grey * 1.01, grey * 1.03], -1).astype(np.float32)
-
-
-def shade(condition: str, surf: Surface, scene: W.Scene, t_world_ego: np.ndarray | None) -> np.ndarray:
-    """Radiance of the surface points under ``condition`` (view-independent terms only)."""
-    look = LOOKS[condition]
-    n = surf.normal
-    albedo = surf.albedo.copy()
-    if condition == "day-rain":
-        wet = np.isin(surf.material, (W.ASPHALT, W.PAVEMENT, W.KERB))
-        albedo[wet] *= WET_DARKENING
-    ambient = look.ambient * (0.78 + 0.22 * n[:, 2])[:, None] * np.asarray(look.ambient_tint, np.float32)
-    light = ambient.astype(np.float32)
-    if look.sun > 0:
-        light += look.sun * np.clip(n @ SUN_DIRECTION.astype(np.float32), 0, None)[:, None] * SUN_COLOUR
-    if condition == "night":
-        light += _lamp_light(surf, scene) + _headlight_light(surf, t_world_ego)
-    colour = albedo * light
-    if condition == "night":
-        colour += surf.lamp_head[:, None] * np.array([1.7, 1.5, 1.1], np.float32)
-        colour += surf.window_light[:, None] * np.array([0.85, 0.62, 0.32], np.float32)
-        colour += 1.6 * surf.car_light
-    return colour
-
-
-def _lamp_light(surf: Surface, scene: W.Scene) -> np.ndarray:
-    out = np.zeros((len(surf.point), 3), np.float32)
-    if len(scene.lamps) == 0 or len(surf.point) == 0:
-        return out
-    centre = surf.point.mean(0)
-    near = scene.lamps[np.linalg.norm(scene.lamps - centre, axis=1) < 120.0]
-    acc = np.zeros(len(surf.point), np.float32)
-    for lamp in near.astype(np.float32):
-        vec = lamp - surf.point
-        dist2 = (vec * vec).sum(1)
-        dist = np.sqrt(dist2)
-        ndotl = np.clip((surf.normal * vec).sum(1) / dist, 0, None)
-        downward = np.clip(vec[:, 2] / dist, 0, 1)  # lamps shine downwards
-        acc += LAMP_INTENSITY * ndotl * (0.25 + 0.75 * downward) / (dist2 + 1.0)
-    return acc[:, None] * LAMP_COLOUR
-
-
-def _headlight_light(surf: Surface, t_world_ego: np.ndarray | None) -> np.ndarray:
-    out = np.zeros((len(surf.point), 3), np.float32)
-    if t_world_ego is None:
-        return out
-    rot = t_world_ego[:3, :3]
-    axis_ego = np.array([np.cos(HEADLIGHT_PITCH_RAD), 0.0, -np.sin(HEADLIGHT_PITCH_RAD)])
-    axis = (rot @ axis_ego).astype(np.float32)
-    acc = np.zeros(len(surf.point), np.float32)
-    for pos in HEADLIGHT_POSITIONS:
-        lamp = (t_world_ego[:3, :3] @ np.asarray(pos) + t_world_ego[:3, 3]).astype(np.float32)
-        vec = lamp - surf.point
-        dist2 = (vec * vec).sum(1)
-        dist = np.sqrt(dist2)
-        ndotl = np.clip((surf.normal * vec).sum(1) / dist, 0, None)
-        cos_beam = -(vec @ axis) / dist
-        spot = _smoothstep(HEADLIGHT_CONE_COS[0], HEADLIGHT_CONE_COS[1], cos_beam)
-        acc += HEADLIGHT_INTENSITY * ndotl * spot / (dist2 + 1.0)
-    return acc[:, None] * HEADLIGHT_COLOUR
-
-
-def _haze(condition: str, colour: np.ndarray, distance: np.ndarray) -> np.ndarray:
-    look = LOOKS[condition]
-    w = (1.0 - np.exp(-distance / look.haze_distance_m))[:, None].astype(np.float32)
-    return colour * (1 - w) + w * np.asarray(look.haze_colour, np.float32)
 
 
 def _upsample_depth(depth: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -170,8 +92,175 @@ def _upsample_depth(depth: np.ndarray, width: int, height: int) -> np.ndarray:
 
 @dataclass
 class Render:
-    rgb: np.ndarray  # (H,W,3) float32 in [0,1], native size, with lens/sensor effects
-    depth: np.ndarray  # (H,W) float32 z-depth (m), 0 = no surface (sky)
+    rgb: np.ndarray  # (H,W,3) float32 in [0,1] on the 8-bit grid, native size, as the camera records it
+    depth: np.ndarray  # (H,W) float32 z-depth (m) at the frame time, 0 = no surface (sky)
+    exposure_s: float = 0.0
+    gain: float = 1.0
+    aux: dict = field(default_factory=dict)  # diagnostics=True: per-pixel buffers (see _diagnostics)
+
+
+def mirror_height(scene: W.Scene, origin: np.ndarray) -> float:
+    """Height of the road below the camera: the plane wet-ground reflections mirror the scene in."""
+    height = getattr(scene.road, "height", None)
+    return float(height(float(origin[0]))) if height is not None else 0.0
+
+
+def shade(
+    lighting: L.Lighting,
+    surf: Surface,
+    scene: W.Scene,
+    origin: np.ndarray,
+    t_world_ego: np.ndarray | None,
+    cfg: RenderConfig,
+    shadows: bool = True,
+    diag: dict | None = None,
+) -> np.ndarray:
+    """Radiance (N,3, cd/m^2) leaving the surface points: diffuse reflection of every light plus emission."""
+    albedo = surf.albedo
+    if lighting.wet:
+        albedo = np.where(np.isin(surf.material, (*_WET_MATERIALS, W.KERB))[:, None], albedo * WET_DARKENING, albedo)
+    lux = L.ambient_lux(lighting, surf.normal)
+    if lighting.sun:
+        sun = L.sun_lux(scene, surf.point, surf.normal, shadows)
+        if diag is not None:
+            diag["sun_lux"] = sun @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+        lux = lux + sun
+    if lighting.street_lamps:
+        lux = lux + L.lamp_lux(
+            scene, surf.point, surf.normal, origin, cfg.lamp_reach_m, cfg.shadowed_lamps if shadows else 0
+        )
+    if lighting.vehicle_lights:
+        lux = lux + L.headlight_lux(scene, surf.point, surf.normal, origin, cfg.lamp_reach_m, t_world_ego)
+    return (albedo * lux / np.float32(np.pi) + L.surface_emission(lighting, surf)).astype(np.float32)
+
+
+def _air(lighting: L.Lighting) -> np.ndarray:
+    """Radiance of a long path of air (haze), the sky at the horizon."""
+    return L.sky_radiance(lighting.sky, np.array([[1.0, 0.0, 0.02]]))[0] * np.float32(0.9)
+
+
+def _add_emitters(img, scene, lighting, k, t_world_cam, visible, viewpoint, cfg, mirror_z=None) -> None:
+    """Draw the point emitters seen from ``viewpoint`` into ``img`` where ``visible(ix, iy, z, dist)``."""
+    emitters = L.point_emitters(scene, lighting, viewpoint, cfg.lamp_reach_m)
+    if len(emitters) == 0:
+        return
+    h, w = img.shape[:2]
+    _, u, v, z, dist, r_px, radiance = project_emitters(emitters, k, t_world_cam, w, h, mirror_z)
+    ix, iy = np.clip(np.rint(u).astype(int), 0, w - 1), np.clip(np.rint(v).astype(int), 0, h - 1)
+    keep = visible(ix, iy, z, dist)
+    radiance = radiance * np.exp(-dist / lighting.haze_distance_m)[:, None].astype(np.float32)
+    draw_emitters(img, u[keep], v[keep], r_px[keep], radiance[keep])
+
+
+def _wet_ground(scene, ks, t_world_cam, size, dirs, hits, mask, surf, radiance, lighting, t_world_ego, cfg, z0):
+    """Wet ground: Fresnel-weighted glossy (and in puddles sharp) reflection of the mirrored scene.
+    Returns the new radiance and the reflection's share of it at each wet point."""
+    ws, hs = size
+    origin = t_world_cam[:3, 3]
+    wet_pts = np.isin(surf.material, _WET_MATERIALS) & (hits.kind[mask] == GROUND)
+    share = np.zeros(len(radiance), np.float32)
+    if not wet_pts.any():
+        return radiance, share
+    wet = np.zeros(hits.kind.shape, bool)
+    wet[mask] = wet_pts
+    t_road = np.where(wet, hits.t, np.inf).astype(np.float32)
+    rdirs, rhits = trace_camera(
+        scene, ks, t_world_cam, ws, hs, MAX_VIEW_DISTANCE_M, include_ground=False, t_min=t_road, mirrored=True,
+        mirror_z=z0,
+    )
+    refl = np.zeros((hs, ws, 3), np.float32)
+    rmask = wet & (rhits.kind != SKY)
+    air = _air(lighting)
+    if rmask.any():
+        pts = origin.astype(np.float32) + rhits.t[rmask][:, None] * rdirs[rmask]
+        rsurf = surfaces(scene, pts, rhits, rmask, mirrored=True, mirror_z=z0)
+        rad = shade(lighting, rsurf, scene, origin, t_world_ego, cfg, shadows=False)
+        refl[rmask] = haze(rad, rhits.t[rmask] - hits.t[rmask], lighting.haze_distance_m, air)
+    smask = wet & (rhits.kind == SKY)
+    if smask.any():
+        d = rdirs[smask].copy()
+        d[:, 2] *= -1
+        refl[smask] = L.sky_radiance(lighting.sky, d)
+    mirrored_view = origin * np.array([1.0, 1.0, -1.0]) + np.array([0.0, 0.0, 2 * z0])
+
+    def visible(ix, iy, z, dist):
+        return wet[iy, ix] & (rhits.t[iy, ix] >= dist - EMITTER_DEPTH_TOLERANCE_M)
+
+    _add_emitters(refl, scene, lighting, ks, t_world_cam, visible, mirrored_view, cfg, mirror_z=z0)
+    f = ks[0, 0]
+    sharp = cv2.GaussianBlur(refl, (0, 0), max(0.3, 2 * PUDDLE_ROUGHNESS_RAD * f))
+    glossy = glossy_blur(refl, wet, 2 * WET_ROUGHNESS_RAD * f, cfg.glossy_downsample)
+    n = surf.normal[wet_pts]
+    cos_theta = -(dirs[wet] * n).sum(1)
+    material = surf.material[wet_pts]
+    puddle = np.where(material == W.ASPHALT, puddles(surf.point[wet_pts]), 0.0).astype(np.float32)
+    out = radiance.copy()
+    out[wet_pts], share[wet_pts] = combine_wet(radiance[wet_pts], sharp[wet], glossy[wet], cos_theta, material, puddle)
+    return out, share
+
+
+def _scene_radiance(scene, ks, t_world_cam, size, lighting, t_world_ego, cfg, diag):
+    """(HDR image (hs,ws,3), z-depth (hs,ws)) at render resolution, emitters included."""
+    ws, hs = size
+    dirs, hits = trace_camera(scene, ks, t_world_cam, ws, hs, MAX_VIEW_DISTANCE_M)
+    origin = t_world_cam[:3, 3]
+    mask = hits.kind != SKY
+    t = hits.t
+    points = origin.astype(np.float32) + t[mask][:, None] * dirs[mask]
+    surf = surfaces(scene, points, hits, mask)
+    colour = shade(lighting, surf, scene, origin, t_world_ego, cfg, diag=diag)
+    if lighting.wet:
+        z0 = mirror_height(scene, origin)
+        colour, share = _wet_ground(scene, ks, t_world_cam, size, dirs, hits, mask, surf, colour, lighting,
+                                    t_world_ego, cfg, z0)
+        diag["reflection_share"] = share
+    colour = haze(colour, t[mask], lighting.haze_distance_m, _air(lighting))
+    img = np.empty((hs, ws, 3), np.float32)
+    img[mask] = colour
+    img[~mask] = L.sky_radiance(lighting.sky, dirs[~mask])
+    forward = t_world_cam[:3, 2].astype(np.float32)
+    depth = np.where(mask, t * (dirs @ forward), 0.0).astype(np.float32)
+
+    def visible(ix, iy, z, dist):
+        d = depth[iy, ix]
+        return (d <= 0) | (d >= z - EMITTER_DEPTH_TOLERANCE_M)
+
+    _add_emitters(img, scene, lighting, ks, t_world_cam, visible, origin, cfg)
+    diag["mask"], diag["material"], diag["kind"] = mask, surf.material, hits.kind[mask]
+    return img, depth
+
+
+def _velocity(pose_at) -> np.ndarray:
+    """World velocity (m/s) of the camera at the frame time (central difference of ``pose_at``)."""
+    if pose_at is None:
+        return np.zeros(3)
+    dt = 0.01
+    return (pose_at(dt)[:3, 3] - pose_at(-dt)[:3, 3]) / (2 * dt)
+
+
+def _optics(img, depth, ks, t_world_cam, scene, lighting, exposure, cfg, rng, pose_at, t_world_ego, lens_seed, time_s):
+    """Spray, motion blur, falling drops, drops on the lens and glare, on the HDR image."""
+    origin = t_world_cam[:3, 3]
+    ego = L.ego_headlights(t_world_ego) if (t_world_ego is not None and lighting.vehicle_lights) else []
+    if lighting.rain:
+        def illuminance(pts):
+            """Light on a droplet cloud: the ambient from all around, the ego beams facing them."""
+            up = np.tile(np.array([[0.0, 0.0, 1.0]], np.float32), (len(pts), 1))
+            lux = 0.5 * (L.ambient_lux(lighting, up) + L.ambient_lux(lighting, -up))
+            for pos, fwd in ego:
+                towards = (pos - pts) / np.linalg.norm(pos - pts, axis=1, keepdims=True)
+                lux = lux + L.beam_lux(pts, towards.astype(np.float32), pos, fwd)
+            return lux
+
+        own = 2 * L.TAIL_LIGHT_CD / 2.0**2 * L.TAIL_COLOUR
+        img = spray(img, depth, ks, t_world_cam, L.vehicle_lights(scene, origin, cfg.lamp_reach_m), illuminance,
+                    own, time_s)
+    img = motion_blur(img, depth, ks, t_world_cam, pose_at, exposure.time_s, cfg.motion_blur_taps)
+    if lighting.rain:
+        img = rain_streaks(img, ks, t_world_cam, _velocity(pose_at), exposure.time_s, ego, L.beam_lux,
+                           rng)
+        img = apply_drops(img, lens_drops(lens_seed, time_s))
+    return glare(img, cfg.glare_downsample)
 
 
 def render_view(
@@ -189,171 +278,67 @@ def render_view(
     pose_at=None,
     lens_seed: int | None = None,
     time_s: float = 0.0,
+    config: RenderConfig | None = None,
+    frame_hz: float | None = None,
+    diagnostics: bool = False,
 ) -> Render:
     """Render one camera view.  ``t_world_cam`` maps camera points (x right, y down, z forward) to
     the world; ``k`` is the native-resolution pinhole matrix of the undistorted image.
 
     ``pose_at(dt)`` gives ``T_world_cam`` ``dt`` seconds after the frame's time (for motion blur over
-    the exposure); ``lens_seed`` and ``time_s`` (seconds on the drive's own clock) make lens state such
-    as rain drops persist across the frames of one drive."""
+    the exposure; None: a static camera); ``lens_seed`` and ``time_s`` (seconds on the drive's own clock)
+    make lens state such as rain drops persist across the frames of one drive (None: ``frame_seed``).
+    ``config`` holds the quality knobs, ``frame_hz`` the camera's frame rate (it caps the exposure time).
+    ``effects=False`` renders what an ideal camera would record: static, noise-free, without lens effects, at
+    a fixed exposure set by incident-light metering of the condition (no auto-exposure changes between
+    frames)."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; expected one of {CONDITIONS}")
+    cfg = config or RenderConfig()
+    lighting = L.LIGHTING[condition]
     ws, hs = max(1, round(width * render_scale)), max(1, round(height * render_scale))
     ks = scaled_intrinsics(k, ws / width)
-    dirs, hits = trace_camera(scene, ks, t_world_cam, ws, hs, MAX_VIEW_DISTANCE_M)
-    origin = t_world_cam[:3, 3].astype(np.float32)
-    mask = hits.kind != SKY
-    t = hits.t
-    points = origin + t[mask][:, None] * dirs[mask]
-    surf = surfaces(scene, points, hits, mask)
-    colour = shade(condition, surf, scene, t_world_ego)
-    if condition == "day-rain":
-        colour = _add_reflections(scene, ks, t_world_cam, ws, hs, hits, mask, surf, colour, t_world_ego)
-    colour = _haze(condition, colour, t[mask])
-    img = np.empty((hs, ws, 3), np.float32)
-    img[mask] = colour
-    img[~mask] = sky_colour(condition, dirs[~mask])
-    forward = t_world_cam[:3, 2].astype(np.float32)
-    depth = np.where(mask, t * (dirs @ forward), 0.0).astype(np.float32)
+    diag: dict = {}
+    img, depth = _scene_radiance(scene, ks, t_world_cam, (ws, hs), lighting, t_world_ego, cfg, diag)
+    exposure = meter(img, frame_hz) if effects else incident_exposure(lighting.incident_lx, frame_hz)
+    rng = np.random.default_rng(frame_seed)
+    if effects:
+        img = _optics(img, depth, ks, t_world_cam, scene, lighting, exposure, cfg, rng, pose_at, t_world_ego,
+                      frame_seed if lens_seed is None else lens_seed, time_s)
+    native_depth = _upsample_depth(depth, width, height)
     if (ws, hs) != (width, height):
         img = cv2.resize(img, (width, height), interpolation=cv2.INTER_LINEAR)
-        depth = _upsample_depth(depth, width, height)
-    if effects:
-        rng = np.random.default_rng(frame_seed)
-        if condition == "night":
-            img = _night_effects(img, depth, scene, k, t_world_cam, rng)
-        elif condition == "day-rain":
-            img = _rain_effects(img, rng)
-    return Render(np.clip(img, 0.0, 1.0), depth)
-
-
-def _add_reflections(scene, ks, t_world_cam, ws, hs, hits, mask, surf, colour, t_world_ego):
-    """Wet road: mirror what the road plane reflects (exact: the scene reflected in z = 0)."""
-    wet = np.zeros(hits.kind.shape, bool)
-    wet[mask] = np.isin(surf.material, (W.ASPHALT, W.PAVEMENT)) & (hits.kind[mask] == GROUND)
-    if not wet.any():
-        return colour
-    t_min = np.where(wet, hits.t, np.inf).astype(np.float32)
-    dirs, rhits = trace_camera(
-        scene, ks, t_world_cam, ws, hs, MAX_VIEW_DISTANCE_M, include_ground=False, t_min=t_min, mirrored=True
-    )
-    origin = t_world_cam[:3, 3].astype(np.float32)
-    refl = np.zeros((hs, ws, 3), np.float32)
-    rmask = wet & (rhits.kind != SKY)
-    if rmask.any():
-        pts = origin + rhits.t[rmask][:, None] * dirs[rmask]
-        rsurf = surfaces(scene, pts, rhits, rmask, mirrored=True)
-        refl[rmask] = _haze("day-rain", shade("day-rain", rsurf, scene, t_world_ego), rhits.t[rmask])
-    smask = wet & (rhits.kind == SKY)
-    if smask.any():
-        d = dirs[smask].copy()
-        d[:, 2] *= -1
-        refl[smask] = sky_colour("day-rain", d)
-    refl = cv2.GaussianBlur(refl, (0, 0), 0.8)  # ripples blur the mirror image
-    p = surf.point
-    puddle = _smoothstep(0.45, 0.7, fbm(p[:, 0] * 0.35, p[:, 1] * 0.35, 51, 3))
-    fresnel = np.where(surf.material == W.ASPHALT, 0.28 + 0.42 * puddle, 0.12)[:, None]
-    wet_m = wet[mask]
-    out = colour.copy()
-    out[wet_m] = colour[wet_m] * (1 - fresnel[wet_m]) + fresnel[wet_m] * refl[wet][:, :]
+    dn = capture(img, exposure, rng if effects else None)
+    out = Render(display(dn), native_depth, exposure.time_s, exposure.gain)
+    if diagnostics:
+        out.aux = _diagnostics(diag, img, dn, exposure, (ws, hs))
     return out
 
 
-def _light_sources(scene: W.Scene) -> np.ndarray:
-    lights = [scene.lamps]
-    if len(scene.headlights):
-        lights.append(scene.headlights[:, :, 0])
-    return np.concatenate(lights, 0) if lights else np.zeros((0, 3))
+def _diagnostics(diag: dict, img: np.ndarray, dn: np.ndarray, exposure, size) -> dict:
+    """Per-pixel buffers for the realism figures.  At render resolution: ``road`` (asphalt ground), ``sun_lux``
+    (direct sun illuminance, 0 in shadow; day-clear), ``reflection_share`` (the reflection's share of a wet
+    ground pixel's luminance; wet conditions).  At native resolution: ``snr`` (expected signal over noise of
+    the pixel's luminance, in electrons: :func:`sensor.snr`), ``saturated`` (any channel at full well or the
+    ADC maximum)."""
+    ws, hs = size
+    mask = diag["mask"]
 
+    def as_map(values):
+        m = np.zeros((hs, ws), np.float32)
+        m[mask] = values
+        return m
 
-def _night_effects(img, depth, scene, k, t_world_cam, rng) -> np.ndarray:
-    h, w = depth.shape
-    t_cam_world = np.linalg.inv(t_world_cam)
-    lights = _light_sources(scene)
-    pc = lights @ t_cam_world[:3, :3].T + t_cam_world[:3, 3]
-    glow = np.zeros_like(img)
-    visible = []
-    for p in pc:
-        if p[2] < 1.0 or p[2] > 120.0:
-            continue
-        u, v = k[0, 0] * p[0] / p[2] + k[0, 2], k[1, 1] * p[1] / p[2] + k[1, 2]
-        if not (0 <= u < w and 0 <= v < h):
-            continue
-        dz = depth[int(v), int(u)]
-        if 0 < dz < p[2] - 0.6:  # occluded
-            continue
-        visible.append((u, v, p[2]))
-        radius = float(np.clip(0.06 * w * 8.0 / p[2], 4.0, 0.12 * w))
-        x0, x1 = int(max(0, u - 3 * radius)), int(min(w, u + 3 * radius + 1))
-        y0, y1 = int(max(0, v - 3 * radius)), int(min(h, v + 3 * radius + 1))
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        r2 = ((xx - u) ** 2 + (yy - v) ** 2) / radius**2
-        glow[y0:y1, x0:x1] += (0.55 * np.exp(-r2 * 2.0))[..., None] * np.array([1.0, 0.82, 0.6], np.float32)
-    img = img + glow
-    # Bloom, computed at quarter resolution (it is a wide, smooth halo).
-    bright = cv2.resize(np.clip(img - 0.75, 0, None), (w // 4, h // 4), interpolation=cv2.INTER_AREA)
-    halo = 0.8 * cv2.GaussianBlur(bright, (0, 0), w / 360.0) + 0.5 * cv2.GaussianBlur(bright, (0, 0), w / 1280.0)
-    img = img + cv2.resize(halo, (w, h), interpolation=cv2.INTER_LINEAR)
-    # Lens flare: ghosts of the nearest visible lights mirrored through the image centre, and a
-    # horizontal streak; they move with the camera, not with the scene.
-    flare = np.zeros_like(img)
-    c = np.array([w / 2.0, h / 2.0])
-    tints = ((0.5, 0.7, 1.0), (1.0, 0.6, 0.3), (0.6, 1.0, 0.6), (0.8, 0.5, 1.0))
-    for u, v, z in sorted(visible, key=lambda x: x[2])[:4]:
-        s = float(np.clip(10.0 / z, 0.15, 1.0))
-        p = np.array([u, v])
-        for f, r, tint in zip((0.6, 1.0, 1.4, 1.8), (0.015, 0.035, 0.022, 0.05), tints):
-            q = p + (c - p) * f
-            cv2.circle(
-                flare, (int(q[0]), int(q[1])), max(2, int(r * w)), tuple(0.05 * s * np.asarray(tint)), -1, cv2.LINE_AA
-            )
-        cv2.line(
-            flare,
-            (int(max(0, u - 0.15 * w)), int(v)),
-            (int(min(w - 1, u + 0.15 * w)), int(v)),
-            (0.15 * s, 0.12 * s, 0.1 * s),
-            max(1, int(0.002 * w)),
-            cv2.LINE_AA,
-        )
-    img = img + cv2.GaussianBlur(flare, (0, 0), max(1.0, w / 600.0))
-    # Sensor noise: read noise plus signal-dependent shot noise (high gain at night).
-    noise = rng.standard_normal(img.shape, dtype=np.float32)
-    img = img + noise * (SENSOR_READ_NOISE + SENSOR_SHOT_NOISE * np.sqrt(np.clip(img, 0, None)))
-    return img
-
-
-def _rain_effects(img, rng) -> np.ndarray:
-    h, w = img.shape[:2]
-    # Rain streaks: short bright slanted lines (motion-blurred drops), drawn on a layer.
-    layer = np.zeros((h, w), np.float32)
-    n_streaks = int(900 * (w * h) / (1280 * 960))
-    angle = 1.40 + rng.normal(0, 0.04)
-    for _ in range(n_streaks):
-        x, y = rng.uniform(0, w), rng.uniform(0, h)
-        length = rng.uniform(0.012, 0.045) * h
-        a = angle + rng.normal(0, 0.03)
-        x2, y2 = x + length * np.cos(a), y + length * np.sin(a)
-        cv2.line(layer, (int(x), int(y)), (int(x2), int(y2)), float(rng.uniform(0.5, 1.0)), 1, cv2.LINE_AA)
-    layer = cv2.GaussianBlur(layer, (0, 0), 0.8)[..., None]
-    img = img * (1 - 0.25 * layer) + 0.25 * layer * 0.9
-    img = cv2.GaussianBlur(img, (0, 0), max(0.5, w / 1600.0))
-    # Droplets on the lens: each shows a blurred, inverted and shrunken view of what is behind it.
-    out = img.copy()
-    for _ in range(int(rng.integers(8, 16))):
-        r = rng.uniform(0.008, 0.03) * w
-        cx, cy = rng.uniform(0, w), rng.uniform(0, h)
-        x0, x1 = int(max(0, cx - r - 2)), int(min(w, cx + r + 3))
-        y0, y1 = int(max(0, cy - r - 2)), int(min(h, cy + r + 3))
-        if x1 <= x0 or y1 <= y0:
-            continue
-        yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-        dx, dy = xx - cx, yy - cy
-        rr = np.sqrt(dx * dx + dy * dy) / r
-        map_x = np.clip(cx - 0.55 * dx, 0, w - 1).astype(np.float32)
-        map_y = np.clip(cy - 0.55 * dy - 0.3 * r, 0, h - 1).astype(np.float32)
-        inside = cv2.GaussianBlur(cv2.remap(img, map_x, map_y, cv2.INTER_LINEAR), (0, 0), 1.2)
-        alpha = _smoothstep(1.0, 0.85, rr)[..., None]
-        rim = (np.exp(-((rr - 0.95) ** 2) / 0.004) * 0.25)[..., None]
-        patch = out[y0:y1, x0:x1]
-        out[y0:y1, x0:x1] = patch * (1 - alpha) + alpha * (inside * 1.05 + 0.03) - rim * alpha
-    return out
+    ground = (diag["kind"] == GROUND) & np.isin(diag["material"], _WET_MATERIALS)
+    channel_max = np.maximum(np.maximum(img[..., 0], img[..., 1]), img[..., 2])
+    dn_max = np.maximum(np.maximum(dn[..., 0], dn[..., 1]), dn[..., 2])
+    aux = {
+        "road": as_map(ground & (diag["material"] == W.ASPHALT)) > 0,
+        "snr": snr(img, exposure),
+        "saturated": (dn_max >= ADC_MAX) | (electrons(channel_max, exposure) >= FULL_WELL_E),
+    }
+    if "sun_lux" in diag:
+        aux["sun_lux"] = as_map(diag["sun_lux"])
+    if "reflection_share" in diag:
+        aux["reflection_share"] = as_map(diag["reflection_share"])
+    return aux
