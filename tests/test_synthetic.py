@@ -73,19 +73,26 @@ def test_robotcar_layout_and_counts(tiny_tree, tiny_summary):
 
 
 def test_robotcar_motion_is_urban_driving(tiny_tree):
+    from pipeline.synthetic.robotcar_writer import plan_robotcar
+
+    cfg = load_params(PARAMS).synth
+    road = plan_robotcar(cfg, cfg.selected("tiny"), cfg.seed).street.road
     poses = checks._read_poses_csv(tiny_tree / "robotcar" / DAY / "synthetic_gt" / "poses.csv")
     ts = np.array(sorted(poses))
     centres = np.stack([poses[t][:3, 3] for t in ts])
     speed = np.linalg.norm(np.diff(centres, axis=0), axis=1) / (np.diff(ts) / 1e6)
     assert speed.min() >= 4.9 and speed.max() <= 15.1
-    assert np.allclose(centres[:, 2], 1.5, atol=0.02)  # camera 1.5 m above the road
+    # camera 1.5 m above the sloped road (pitch moves it by a few centimetres)
+    assert np.allclose(centres[:, 2] - road.height(centres[:, 0]), 1.5, atol=0.1)
     # camera axes: z (optical axis) horizontal-ish and forward along the motion
     forward = np.stack([poses[t][:3, 2] for t in ts[:-1]])
     motion = np.diff(centres, axis=0) / np.linalg.norm(np.diff(centres, axis=0), axis=1, keepdims=True)
     assert (np.einsum("ij,ij->i", forward, motion) > 0.99).all()
 
 
-def test_paired_test_chunks_share_poses_and_depth_but_not_training_chunks(tiny_tree):
+def test_test_chunks_revisit_the_streets_from_other_poses_with_other_cars(tiny_tree):
+    """The night test chunk drives the day test chunk's street stretch (same buildings), from other poses
+    (its own speed and lane wander), with other parked cars: its depth differs, its street does not."""
     rc = tiny_tree / "robotcar"
     day = checks._read_poses_csv(rc / DAY / "synthetic_gt" / "poses.csv")
     night = checks._read_poses_csv(rc / NIGHT / "synthetic_gt" / "poses.csv")
@@ -93,35 +100,34 @@ def test_paired_test_chunks_share_poses_and_depth_but_not_training_chunks(tiny_t
     tsn = rc_raw.read_timestamps(rc / NIGHT / "stereo.timestamps")
     last = tsd[:, 1].max()
     d6, n6 = tsd[tsd[:, 1] == last, 0], tsn[tsn[:, 1] == last, 0]
-    for a, b in zip(d6, n6):
-        assert np.array_equal(day[a], night[b])
-        assert np.array_equal(
-            decode_depth_png(rc / DAY / "synthetic_gt" / "depth" / f"{a}.png"),
-            decode_depth_png(rc / NIGHT / "synthetic_gt" / "depth" / f"{b}.png"),
-        )
-    train_d = np.stack([day[t][:3, 3] for t in tsd[tsd[:, 1] < last, 0]])
-    train_n = np.stack([night[t][:3, 3] for t in tsn[tsn[:, 1] < last, 0]])
-    assert np.abs(train_d - train_n).max() > 0.3  # different drives before the test chunk (tiny: ~1 s)
+    gaps = [np.linalg.norm(day[a][:3, 3] - night[b][:3, 3]) for a, b in zip(d6, n6)]
+    assert 0 < gaps[0] < 1.5 and max(gaps) < 5.0  # the same street stretch, not the same poses
+    depth_day = decode_depth_png(rc / DAY / "synthetic_gt" / "depth" / f"{d6[0]}.png")
+    depth_night = decode_depth_png(rc / NIGHT / "synthetic_gt" / "depth" / f"{n6[0]}.png")
+    assert not np.array_equal(depth_day, depth_night)
     day_img = rc_raw.load_stereo_image(rc / DAY / "stereo" / "left" / f"{d6[0]}.png", None, None)
     night_img = rc_raw.load_stereo_image(rc / NIGHT / "stereo" / "left" / f"{n6[0]}.png", None, None)
     assert day_img.mean() > 1.5 * night_img.mean()  # ...and they look different
 
 
-def test_default_plan_drives_training_chunks_elsewhere():
-    """Without rendering: in the default profile, training poses of the two runs differ by metres."""
+def test_default_plan_drives_the_runs_apart_on_one_route():
+    """Without rendering: in the default profile the runs' training poses differ by metres, and each test
+    stretch starts at the same place of the route in both runs (within one frame of driving)."""
     from pipeline.synthetic.robotcar_writer import camera_pose, plan_robotcar
 
     cfg = load_params(PARAMS).synth
     plan = plan_robotcar(cfg, cfg.selected("default"), cfg.seed)
     day, night = plan.runs
-    last = day.frame_chunk.max()
-    gap = [
+    gap = np.array([
         np.linalg.norm(camera_pose(plan, day, a)[:3, 3] - camera_pose(plan, night, b)[:3, 3])
         for a, b in zip(day.frame_us, night.frame_us)
-    ]
-    train = np.asarray(gap)[day.frame_chunk < last]
-    test = np.asarray(gap)[day.frame_chunk == last]
-    assert np.median(train) > 3.0 and test.max() == 0.0
+    ])
+    assert np.median(gap[day.frame_stretch < 0]) > 3.0
+    stretches = cfg.selected("default").robotcar.test_stretches
+    start_gap = gap[[np.flatnonzero(day.frame_stretch == k)[0] for k in range(stretches)]]
+    assert (start_gap > 0).all() and (start_gap < cfg.drive.speed_mps[1] / 16.0 + 0.6).all()
+    assert day.frame_stretch.max() == night.frame_stretch.max() == stretches - 1 >= 3
+    assert (np.diff(plan.test_stretch_x) >= 100.0).all()
 
 
 def test_nuscenes_loads_in_the_official_devkit_with_splits_and_conditions(tiny_tree):
@@ -146,11 +152,12 @@ def test_nuscenes_loads_in_the_official_devkit_with_splits_and_conditions(tiny_t
     assert len(pts) > 1000 and set(np.unique(pts[:, 4])) <= set(range(32))
 
 
-def test_nuscenes_val_scenes_are_paired_across_conditions(tiny_tree):
+def test_nuscenes_val_scenes_share_streets_not_poses_across_conditions(tiny_tree):
     ns = tiny_tree / "nuscenes"
     scenes = {s["name"]: s for s in json.loads((ns / "synthetic_gt" / "scenes.json").read_text())["scenes"]}
     val = [s for s in scenes.values() if s["split"] == "val"]
-    assert len({s["metadata"]["drive_id"] for s in val}) == 1 and len(val) == 3
+    assert len({s["metadata"]["street"] for s in val}) == 1 and len(val) == 3
+    assert len({s["metadata"]["world_seed"] for s in val}) == 1 and len({s["metadata"]["drive_id"] for s in val}) == 3
     ego = {r["token"]: r for r in json.loads((ns / "v1.0-trainval" / "ego_pose.json").read_text())}
     sd = json.loads((ns / "v1.0-trainval" / "sample_data.json").read_text())
     log_scene = {s["log_name"]: s["name"] for s in val}
@@ -160,12 +167,13 @@ def test_nuscenes_val_scenes_are_paired_across_conditions(tiny_tree):
         if log in log_scene and "CAM_FRONT" in r["filename"]:
             per_scene.setdefault(log_scene[log], []).append(r)
     series = [sorted(v, key=lambda r: r["timestamp"]) for v in per_scene.values()]
-    for a, b in zip(series[0], series[1]):
-        assert ego[a["ego_pose_token"]]["translation"] == ego[b["ego_pose_token"]]["translation"]
-        assert np.array_equal(
-            decode_depth_png(ns / "synthetic_gt" / "depth" / f"{a['token']}.png"),
-            decode_depth_png(ns / "synthetic_gt" / "depth" / f"{b['token']}.png"),
-        )
+    first = [np.array(ego[s[0]["ego_pose_token"]]["translation"]) for s in series]
+    assert all(0 < np.linalg.norm(f - first[0]) < 3.0 for f in first[1:])  # same place, other poses
+    assert all(ego[r["ego_pose_token"]]["translation"][2] == 0.0 for s in series for r in s)  # as nuScenes records
+    assert not np.array_equal(
+        decode_depth_png(ns / "synthetic_gt" / "depth" / f"{series[0][0]['token']}.png"),
+        decode_depth_png(ns / "synthetic_gt" / "depth" / f"{series[1][0]['token']}.png"),
+    )
 
 
 def test_figures_against_ground_truth(tiny_tree):
@@ -263,8 +271,10 @@ def test_preview_contact_sheet(tiny_tree):
     assert rows[0].mean() > rows[1].mean() + 20  # day is brighter than night
 
 
-def test_a_longer_test_chunk_keeps_the_training_chunks_and_shares_its_poses():
-    """synth robotcar.test_frames: the last chunk gets its own length; runs still share the test drive."""
+def test_a_longer_test_chunk_in_stretches_keeps_the_training_chunks():
+    """synth robotcar.test_frames / test_stretches: the last chunk gets its own length, cut into stretches of
+    the route at least test_stretch_gap_m apart; each stretch is continuous on the camera clock and has laser
+    scans lidar_margin_s before and after it; the gaps between them have none."""
     import dataclasses
 
     from pipeline.config.synth import RobotCarSynthConfig
@@ -272,13 +282,25 @@ def test_a_longer_test_chunk_keeps_the_training_chunks_and_shares_its_poses():
 
     params = load_params(PARAMS).synth
     base = params.profiles["tiny"]
-    profile = dataclasses.replace(base, robotcar=dataclasses.replace(base.robotcar, chunks=4, frames_per_chunk=3,
-                                                                     test_frames=7))
+    profile = dataclasses.replace(base, robotcar=dataclasses.replace(
+        base.robotcar, chunks=4, frames_per_chunk=3, test_frames=7, test_stretches=3, test_stretch_gap_m=120.0))
     plan = plan_robotcar(params, profile, 0)
+    frame_us = 1e6 / profile.robotcar.camera_hz
+    margin = profile.robotcar.lidar_margin_s * 1e6
     for run in plan.runs:
         assert np.bincount(run.frame_chunk)[1:].tolist() == [3, 3, 3, 7]
-    day, night = plan.runs
-    tau = lambda run: (run.frame_us - run.t0_us)[run.frame_chunk == 4]  # noqa: E731
-    assert np.array_equal(tau(day), tau(night))  # the same test-chunk clock offsets in both runs
+        assert np.bincount(run.frame_stretch + 1).tolist() == [9, 3, 2, 2]
+        for k in range(3):
+            t = run.frame_us[run.frame_stretch == k]
+            assert np.allclose(np.diff(t), frame_us, atol=1)
+            scans = run.lidar_us[(run.lidar_us > t[0] - margin - 1e5) & (run.lidar_us < t[-1] + margin + 1e5)]
+            assert scans[0] <= t[0] - margin + 2e4 and scans[-1] >= t[-1] + margin - 2e4
+        starts = [run.frame_us[run.frame_stretch == k][0] for k in range(3)]
+        ends = [run.frame_us[run.frame_stretch == k][-1] for k in range(3)]
+        for e, s in zip(ends, starts[1:]):  # no scans in the unrendered driving between stretches
+            assert not ((run.lidar_us > e + margin + 1e5) & (run.lidar_us < s - margin - 1e5)).any()
+    assert (np.diff(plan.test_stretch_x) >= 120.0).all()
     with pytest.raises(ConfigError):
         RobotCarSynthConfig(test_frames=0)
+    with pytest.raises(ConfigError):
+        RobotCarSynthConfig(test_frames=2, test_stretches=3)

@@ -175,7 +175,8 @@ def day_pair():
         tau = float(run.tau(t_us))
         t_world_cam = camera_pose(plan, run, t_us)
         r = render_view(
-            plan.world.scene_at(tau), k, t_world_cam, width, height, "day-clear", 0, render_scale=2.0, effects=False
+            plan.world_of(run).scene_at(tau), k, t_world_cam, width, height, "day-clear", 0, render_scale=2.0,
+            effects=False
         )
         frames.append((r.rgb, r.depth, t_world_cam))
     return k, frames

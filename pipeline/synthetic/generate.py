@@ -124,14 +124,18 @@ def _summary(plans: Plans, profile_name, seed, tables, cfg) -> dict:
             "frames": int(len(run.frame_us)),
             "frames_per_chunk": {int(c): int((run.frame_chunk == c).sum()) for c in sorted(set(run.frame_chunk))},
             "lidar_scans": int(len(run.lidar_us)),
+            "test_stretches": int(run.frame_stretch.max() + 1),
         }
         for run in plans.robotcar.runs
     }
     ns_scenes = {}
     for e in plans.nuscenes.scenes:
         key = f"{e.spec.split}/{e.spec.condition}"
-        d = ns_scenes.setdefault(key, {"scenes": 0, "keyframes": 0, "camera_frames": 0})
+        d = ns_scenes.setdefault(key, {"scenes": 0, "keyframes": 0, "camera_frames": 0, "rendered_as": {},
+                                       "locations": {}})
         d["scenes"] += 1
+        d["rendered_as"][e.render_condition] = d["rendered_as"].get(e.render_condition, 0) + 1
+        d["locations"][e.spec.location] = d["locations"].get(e.spec.location, 0) + 1
         d["keyframes"] += len(e.spec.lidar_timestamps_us)
         d["camera_frames"] += len(e.spec.camera_timestamps_us)
     return {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.synthetic import world as W
-from pipeline.synthetic.raytrace import BOX, SKY, box_hit, trace_rays
+from pipeline.synthetic.raytrace import BOX, SKY, box_hit, components, rays_near, trace_rays
 from pipeline.synthetic.surfaces import surfaces
 
 _LUMA = np.array([0.3, 0.59, 0.11], np.float32)
@@ -13,25 +13,29 @@ _LUMA = np.array([0.3, 0.59, 0.11], np.float32)
 
 def cast_lidar_timed(world: W.World, origins: np.ndarray, dirs: np.ndarray, taus: np.ndarray, max_range: float):
     """Like :func:`cast_lidar` for rays taken at different scene times ``taus`` (N,) from per-ray
-    ``origins`` (N,3) (a push-broom laser sweeping many scans): moving cars are placed at each ray's
-    own time, so every return is exact."""
+    ``origins`` (N,3) (a push-broom laser sweeping many scans): moving road users are placed at each
+    ray's own time, so every return is exact."""
     static = world.static_scene()
     hits = trace_rays(static, origins, dirs, max_range)
     car_refl = np.zeros(len(dirs), np.float32)
     on_car = np.zeros(len(dirs), bool)
     centre = origins.mean(0)
     spread = float(np.linalg.norm(origins - centre, axis=1).max())
-    for _, c, yaw, half, material, colour in world.moving_car_parts(taus):
-        if np.linalg.norm(c - centre, axis=1).min() > max_range + spread + 3.0:
+    o32, d32 = components(origins), components(dirs)
+    for c, yaw, half, material, colour in world.moving_parts(taus, centre, max_range + spread):
+        # the part's bounding sphere at each ray's own time: only those rays need the exact test
+        idx = rays_near(components(c), float(np.linalg.norm(half)), o32, d32)
+        if idx.size == 0:
             continue
-        t, ok, _ = box_hit(c, yaw, half, origins, dirs)
-        better = ok & (t < hits.t) & (t <= max_range)
+        t, ok, _ = box_hit(c[idx], yaw[idx], half, origins[idx], dirs[idx])
+        better = ok & (t < hits.t[idx]) & (t <= max_range)
         if better.any():
-            hits.t[better] = t[better]
-            hits.kind[better] = BOX
-            on_car[better] = True
+            sel = idx[better]
+            hits.t[sel] = t[better]
+            hits.kind[sel] = BOX
+            on_car[sel] = True
             dark = material in (W.CAR_GLASS, W.TYRE)
-            car_refl[better] = 0.05 if dark else float(colour @ _LUMA)
+            car_refl[sel] = 0.05 if dark else float(colour @ _LUMA)
     rng_ = hits.t.astype(np.float64)
     refl = car_refl.copy()
     mask = (hits.kind != SKY) & ~on_car

@@ -1,7 +1,8 @@
-"""Exact ray casting against the analytic world (ground with kerbs, yaw-oriented boxes, spheres).
+"""Exact ray casting against the analytic world (sloped ground with kerbs, yaw-oriented boxes, spheres).
 
 Rays share one origin (a camera centre or a lidar), which makes per-object culling cheap: a camera
-tests each object only inside its projected screen rectangle, a lidar only objects within range.
+tests each object only inside its projected screen rectangle; a lidar tests only objects within range,
+each only against the rays that pass its bounding sphere.
 The result is a per-ray hit record (distance along the unit ray, what was hit, which face) from
 which shading derives normals, surface coordinates and materials.
 """
@@ -12,11 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.synthetic.world import ASPHALT, KERB, PAVEMENT, Scene
+from pipeline.synthetic.road import first_height_crossing
+from pipeline.synthetic.world import ASPHALT, KERB, Scene
 
 # Hit kinds.
 SKY, GROUND, BOX, SPHERE = 0, 1, 2, 3
 _EPS = 1e-4  # minimum hit distance (m), so a ray never hits the surface it starts on
+GROUND_MAX_M = 400.0  # ground farther than this along a ray is not looked for
+KERB_BISECTIONS = 14  # kerb-face crossing located to (layer length) / 2^14: < 1 mm
 
 
 @dataclass
@@ -38,37 +42,68 @@ def _new_hits(shape) -> Hits:
     )
 
 
-def intersect_ground(scene: Scene, origin: np.ndarray, dirs: np.ndarray, hits: Hits) -> None:
-    """Road (z=0), kerb faces and pavement/verge (z=kerb) for rays from above the kerb.
+def intersect_ground(scene: Scene, origin: np.ndarray, dirs: np.ndarray, hits: Hits,
+                     max_distance: float = GROUND_MAX_M) -> None:
+    """The ground of :mod:`.road`, exactly: the carriageway at ``h(X)``, raised ground (pavements, verges,
+    squares) at ``h(X) + kerb``, and the kerb faces between them.
 
+    A ray from above the ground first meets the raised level at ``t_top`` and the carriageway level at
+    ``t_low`` (closed-form quadratic roots, :func:`first_height_crossing`).  If the ground is raised where
+    it meets the raised level, that is the hit; else, if it meets the carriageway level over carriageway,
+    that is the hit; else it enters raised ground through a kerb face between the two, found by bisection
+    on the ray (the face is vertical, so the crossing of the carriageway/raised boundary is the hit).
     ``origin`` is one point (3,) or one per ray (..., 3).
     """
     road = scene.road
-    ox, oy, oz = origin[..., 0], origin[..., 1], origin[..., 2]
-    dz = dirs[..., 2]
-    down = dz < -1e-6
-    safe_dz = np.where(down, dz, -1.0).astype(np.float32)
-    t_road = (0.0 - oz) / safe_dz
-    t_kerb = (road.kerb_height - oz) / safe_dz
-
-    def offset_at(t):
-        return np.abs(road.lateral_offset(ox + t * dirs[..., 0], oy + t * dirs[..., 1])).astype(np.float32)
-
-    d_kerb = offset_at(t_kerb)
-    d_road = offset_at(t_road)
-    w = np.float32(road.half_width)
-    on_pavement = down & (d_kerb >= w)
-    on_road = down & ~on_pavement & (d_road < w)
-    # The ray passes above the kerb line over asphalt and lands beyond it: it hits the kerb face where
-    # |d| = w, found by linear interpolation between the two plane crossings (d is ~linear there).
-    frac = np.clip((w - d_kerb) / np.maximum(d_road - d_kerb, 1e-6), 0.0, 1.0)
-    t_face = t_kerb + frac * (t_road - t_kerb)
-    t = np.where(on_pavement, t_kerb, np.where(on_road, t_road, t_face))
-    material = np.where(on_pavement, PAVEMENT, np.where(on_road, ASPHALT, KERB))
-    better = down & (t > _EPS) & (t < hits.t)
-    hits.t[better] = t[better]
+    d = dirs.reshape(-1, 3).astype(np.float64)
+    o = np.broadcast_to(np.asarray(origin, np.float64), dirs.shape).reshape(-1, 3)
+    # f(t) = height above the ground along the ray has f' >= dz - G |dx|: positive means it never lands.
+    steepest = float(np.abs(road.height_coef[:, 1]).max(initial=0.0))  # h' is extreme at piece ends (C1)
+    cand = np.flatnonzero(d[:, 2] - steepest * np.abs(d[:, 0]) < 0)
+    if cand.size == 0:
+        return
+    oc, dc = o[cand], d[cand]
+    t_top, t_low = first_height_crossing(road, oc, dc, (road.kerb_height, 0.0), max_distance)
+    t = np.full(len(cand), np.inf)
+    material = np.zeros(len(cand), np.int32)
+    top = np.isfinite(t_top)
+    at = _points(oc, dc, np.where(top, t_top, 0.0))
+    raised_top, mat_top = road.ground_at(at[:, 0], at[:, 1])
+    pavement = top & raised_top
+    t[pavement], material[pavement] = t_top[pavement], mat_top[pavement]
+    low = top & ~raised_top & np.isfinite(t_low)
+    at = _points(oc, dc, np.where(low, t_low, 0.0))
+    raised_low, _ = road.ground_at(at[:, 0], at[:, 1])
+    carriageway = low & ~raised_low
+    t[carriageway], material[carriageway] = t_low[carriageway], ASPHALT
+    face = np.flatnonzero(low & raised_low)
+    if face.size:
+        t[face], material[face] = _kerb_face(road, oc[face], dc[face], t_top[face], t_low[face]), KERB
+    flat = np.full(d.shape[0], np.inf)
+    flat[cand] = t
+    mat = np.zeros(d.shape[0], np.int32)
+    mat[cand] = material
+    flat, mat = flat.reshape(dirs.shape[:-1]), mat.reshape(dirs.shape[:-1])
+    better = (flat > _EPS) & (flat < hits.t)
+    hits.t[better] = flat[better]
     hits.kind[better] = GROUND
-    hits.index[better] = material[better]
+    hits.index[better] = mat[better]
+
+
+def _points(origin: np.ndarray, dirs: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return origin + t[:, None] * dirs
+
+
+def _kerb_face(road, origin, dirs, t_lo, t_hi) -> np.ndarray:
+    """First point of raised ground on the ray between ``t_lo`` (over carriageway) and ``t_hi`` (raised)."""
+    lo, hi = t_lo.copy(), t_hi.copy()
+    for _ in range(KERB_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        p = _points(origin, dirs, mid)
+        raised, _ = road.ground_at(p[:, 0], p[:, 1])
+        hi = np.where(raised, mid, hi)
+        lo = np.where(raised, lo, mid)
+    return hi
 
 
 def _box_slab(o_local: np.ndarray, d_local: tuple, half: np.ndarray):
@@ -206,7 +241,7 @@ def trace_camera(
     dirs = camera_rays(k, t_world_cam, width, height)
     hits = _new_hits((height, width))
     if include_ground:
-        intersect_ground(scene, origin, dirs, hits)
+        intersect_ground(scene, origin, dirs, hits, max_distance)
     boxes = scene.boxes.mirrored(mirror_z) if mirrored else scene.boxes
     spheres = scene.spheres.mirrored(mirror_z) if mirrored else scene.spheres
     t_cam_world = np.linalg.inv(t_world_cam)
@@ -235,24 +270,63 @@ def trace_camera(
     return dirs, hits
 
 
+def rays_near(centre: np.ndarray, radius: float, origin: tuple, dirs: tuple) -> np.ndarray:
+    """Indices of the rays passing within ``radius`` of ``centre`` ahead of their origin (a bounding-sphere
+    test, so only they need the exact test).  ``origin`` and ``dirs`` (unit) are given as float32 component
+    triples ``(x, y, z)`` of shape () or (N,) each."""
+    rx, ry, rz = (np.float32(c) - o for c, o in zip(centre, origin))
+    along = rx * dirs[0] + ry * dirs[1] + rz * dirs[2]
+    miss2 = rx * rx + ry * ry + rz * rz - along * along
+    r = np.float32(radius)
+    return np.flatnonzero((miss2 <= r * r) & (along > -r))
+
+
+def components(a: np.ndarray) -> tuple:
+    """float32 ``(x, y, z)`` arrays of (..., 3) points or vectors, each contiguous."""
+    a = np.asarray(a, np.float32).reshape(-1, 3) if np.ndim(a) > 1 else np.asarray(a, np.float32)
+    return tuple(np.ascontiguousarray(a[..., i]) for i in range(3))
+
+
+def _intersect_box_subset(boxes, j: int, origin: np.ndarray, dirs: np.ndarray, hits: Hits, idx: np.ndarray):
+    """:func:`intersect_box` on the flat rays ``idx`` only."""
+    o = origin if origin.ndim == 1 else origin[idx]
+    t, ok, face = box_hit(boxes.centre[j], boxes.yaw[j], boxes.half[j], o, dirs[idx])
+    better = ok & (t < hits.t[idx])
+    if better.any():
+        sel = idx[better]
+        hits.t[sel] = t[better]
+        hits.kind[sel] = BOX
+        hits.index[sel] = j
+        hits.face[sel] = face[better]
+
+
 def trace_rays(scene: Scene, origin: np.ndarray, dirs: np.ndarray, max_range: float) -> Hits:
-    """Cast rays from one origin (3,) or one origin per ray (N,3) (lidars); objects farther than
-    ``max_range`` from every origin are skipped."""
+    """Cast rays (N,3) from one origin (3,) or one origin per ray (N,3) (lidars); objects farther than
+    ``max_range`` from every origin are skipped, and each object is tested exactly only against the rays
+    that pass its bounding sphere (:func:`rays_near`)."""
     origin = np.asarray(origin, np.float64)
     dirs = np.asarray(dirs, np.float32)
     hits = _new_hits(dirs.shape[:-1])
-    intersect_ground(scene, origin, dirs, hits)
+    intersect_ground(scene, origin, dirs, hits, max_range)
     pts = origin.reshape(-1, 3)
     centre, spread = pts.mean(0), float(np.linalg.norm(pts - pts.mean(0), axis=1).max())
     boxes, spheres = scene.boxes, scene.spheres
+    o32, d32 = components(origin), components(dirs)
     if len(boxes):
-        reach = np.linalg.norm(boxes.centre - centre, axis=1) - np.linalg.norm(boxes.half, axis=1) - spread
+        radius = np.linalg.norm(boxes.half, axis=1)
+        reach = np.linalg.norm(boxes.centre - centre, axis=1) - radius - spread
         for j in np.flatnonzero(reach < max_range):
-            intersect_box(boxes, int(j), origin, dirs, hits)
+            idx = rays_near(boxes.centre[j], float(radius[j]), o32, d32)
+            if idx.size:
+                _intersect_box_subset(boxes, int(j), origin, dirs, hits, idx)
     if len(spheres):
         reach = np.linalg.norm(spheres.centre - centre, axis=1) - spheres.radius - spread
         for k in np.flatnonzero(reach < max_range):
-            intersect_sphere(spheres, int(k), origin, dirs, hits)
+            idx = rays_near(spheres.centre[k], float(spheres.radius[k]) + 1e-3, o32, d32)
+            if idx.size:
+                sub = Hits(hits.t[idx], hits.kind[idx], hits.index[idx], hits.face[idx])
+                intersect_sphere(spheres, int(k), origin if origin.ndim == 1 else origin[idx], dirs[idx], sub)
+                hits.t[idx], hits.kind[idx], hits.index[idx] = sub.t, sub.kind, sub.index
     far = hits.t > max_range
     hits.t[far] = np.inf
     hits.kind[far] = SKY

@@ -1,16 +1,20 @@
 """Render the synthetic RobotCar runs and write them in the real RobotCar raw layout.
 
-Each run drives the same street; chunks 1-5 (training) differ between runs (another speed history,
-so other poses), and the last chunk (test) of every run re-drives identical poses at identical scene
-times, so the night test chunk is the day test chunk at another time of day (formats.md C1;
-datasets.md 1.1).
+Every run drives the same route (one street: buildings, lamps, trees), each with its own drive (speed
+profile, lane wander, wobbles) and its own traffic (parked cars, moving vehicles, pedestrians, the
+vehicle ahead), on the left as in Oxford.  Chunks 1..N-1 (training) are one continuous stretch near the
+start of the route (run i starting ``i * RUN_STAGGER_M`` further along); the last chunk (test) is
+``test_stretches`` stretches of the route, the same street stretches for every run, separated by at least
+``test_stretch_gap_m`` of unrendered driving (stereo timestamps jump there), each with laser scans
+``lidar_margin_s`` before and after its frames.  So the night test frames look at the day test frames'
+streets from other poses, with other cars.
 
 Layout written under ``<out>/robotcar/`` (formats.md Part A):
 ``<run>/stereo/left/<t>.png`` (8-bit GBRG mosaics, distorted), ``<run>/stereo.timestamps``,
 ``<run>/lms_front/<t>.bin``, ``<run>/lms_front.timestamps``, ``<run>/gps/ins.csv``, ``<run>/vo/vo.csv``,
 ``models/stereo_wide_left.txt`` + LUT, ``extrinsics/{stereo,lms_front,ins}.txt``; ground truth beside
 it: ``<run>/synthetic_gt/depth/<t>.png`` (undistorted 1280x960, 16-bit PNG of ``round(depth * 256)``, 0 = sky;
-:mod:`pipeline.data.depth_png`) and ``<run>/synthetic_gt/poses.csv``.
+:mod:`pipeline.data.depth_png`) and ``<run>/synthetic_gt/poses.csv``.  INS and VO cover the whole run.
 """
 
 from __future__ import annotations
@@ -28,16 +32,18 @@ from pipeline.geometry.transforms import se3_from_xyzrpy
 from pipeline.synthetic import robotcar_format as rf
 from pipeline.synthetic.lidar import cast_lidar_timed
 from pipeline.synthetic.render import render_view
+from pipeline.synthetic.street import build_street
+from pipeline.synthetic.traffic import build_traffic
 from pipeline.synthetic.trajectory import Drive, DriveSpec, drive_spec
-from pipeline.synthetic.world import World, build_world
+from pipeline.synthetic.world import Street, World
 from pipeline.utils.hashing import stable_seed
 
 RUN_CONDITIONS = {"day": "day-clear", "night": "night"}
+TRAFFIC_SIDE = 1  # Oxford: left-hand traffic
 LMS_MAX_RANGE_M = 50.0  # LMS-151 range
-# Before the shared test chunk, run i drives this much faster (even i) or slower (odd i), so the
-# training chunks of the runs cover other stretches of the street (other drives, not other views).
-HISTORY_SPEED_OFFSET_MPS = 3.0
 LMS_DECIMALS = 6
+ROUTE_END_M = 40.0  # route built this far beyond the last laser scan's reach
+RUN_STAGGER_M = 25.0  # run i starts its training stretch this many metres times i along the route
 # Vehicle (= stereo camera) frame x forward, y right, z down, at the camera; ego frame x forward,
 # y left, z up on the ground below it.
 _R_EGO_VEHICLE = np.diag([1.0, -1.0, -1.0])
@@ -71,91 +77,137 @@ class RunPlan:
     name: str
     condition: str
     drive: DriveSpec
-    t0_us: int  # timestamp of scene time tau = 0
+    t0_us: int  # timestamp of scene time tau = 0 (the first training frame)
     frame_us: np.ndarray  # stereo frame timestamps
     frame_chunk: np.ndarray
-    lidar_us: np.ndarray
-    ins_us: np.ndarray
-    vo_us: np.ndarray  # stereo VO times: the camera clock over the whole INS span (as real VO covers the run)
+    frame_stretch: np.ndarray  # -1: the training stretch; k: test stretch k
+    lidar_us: np.ndarray  # laser scans: around the training stretch and around every test stretch
+    ins_us: np.ndarray  # the whole run
+    vo_us: np.ndarray  # stereo VO times: the camera clock over the INS span (as real VO covers the run)
 
     def tau(self, t_us) -> np.ndarray:
         return (np.asarray(t_us, dtype=np.int64) - self.t0_us) / 1e6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RobotCarPlan:
-    world: World
+    street: Street
+    worlds: dict[str, World]  # per run name: the street with that run's traffic
+    drives: dict[str, Drive]
     runs: tuple[RunPlan, ...]
     camera_height: float
     profile: SynthProfile
     seed: int
+    test_stretch_x: np.ndarray  # centre-line abscissa where each test stretch starts (shared by the runs)
 
     def drive(self, run: RunPlan) -> Drive:
-        return Drive(self.world.road, run.drive)
+        return self.drives[run.name]
+
+    def world_of(self, run: RunPlan) -> World:
+        return self.worlds[run.name]
+
+
+def _split(total: int, parts: int) -> list[int]:
+    """``total`` frames in ``parts`` near-equal stretches."""
+    return [total // parts + (1 if k < total % parts else 0) for k in range(parts)]
+
+
+def test_stretch_starts(cfg: SynthConfig, profile: SynthProfile) -> tuple[np.ndarray, list[int], float]:
+    """(abscissa where each test stretch starts, frames per stretch, abscissa where the route ends).
+
+    Stretches are placed for the fastest drive (``speed_mps[1]``), so in every run a stretch ends before
+    the next gap begins and at least ``test_stretch_gap_m`` separate them (x distances never exceed arc
+    lengths)."""
+    rc = profile.robotcar
+    v_max = cfg.drive.speed_mps[1]
+    frame_dt = 1.0 / rc.camera_hz
+    n_train = (rc.chunks - 1) * rc.frames_per_chunk
+    sizes = _split(rc.frames_per_chunk if rc.test_frames is None else rc.test_frames, rc.test_stretches)
+    x = (len(rc.runs) - 1) * RUN_STAGGER_M + (n_train * frame_dt + rc.stop_s) * v_max + rc.test_stretch_gap_m
+    starts = []
+    for n in sizes:
+        starts.append(x)
+        x += n * frame_dt * v_max + rc.test_stretch_gap_m
+    route_end = starts[-1] + (sizes[-1] * frame_dt + rc.lidar_margin_s) * v_max + LMS_MAX_RANGE_M + ROUTE_END_M
+    return np.asarray(starts), sizes, route_end
+
+
+def _run_drive(cfg: SynthConfig, profile: SynthProfile, street: Street, seed: int, name: str, x_start: float,
+               route_end: float):
+    """The run's drive from ``x_start`` at tau = 0 until it passes ``route_end``."""
+    rc = profile.robotcar
+    frame_dt = 1.0 / rc.camera_hz
+    rng = np.random.default_rng(stable_seed(seed, "robotcar", name, "drive"))
+    stop_at = 1.5 * rc.frames_per_chunk * frame_dt if rc.stop_s > 0 else None
+    lo = cfg.drive.speed_mps[0]
+    tau_start = -(rc.lidar_margin_s + 1.5)
+    generous = (float(street.road.arc(route_end)) - float(street.road.arc(x_start))) / lo + rc.stop_s + 10.0
+    spec = drive_spec(cfg.drive, rng, x_start, tau_start, generous, TRAFFIC_SIDE, stop_at=stop_at,
+                      stop_duration=rc.stop_s)
+    tau_end = Drive(street.road, spec).tau_at_abscissa(route_end) + 1.0
+    return Drive(street.road, dataclasses.replace(spec, tau_end=tau_end))
+
+
+def _frame_ticks(drive: Drive, n_train: int, starts: np.ndarray, sizes: list[int], frame_dt: float):
+    """Camera ticks (tau = tick * frame_dt) of the training frames and of each test stretch."""
+    ticks = [np.arange(n_train)]
+    stretch = [np.full(n_train, -1)]
+    for k, (x, n) in enumerate(zip(starts, sizes)):
+        first = int(np.ceil(drive.tau_at_abscissa(float(x)) / frame_dt))
+        ticks.append(first + np.arange(n))
+        stretch.append(np.full(n, k))
+    return np.concatenate(ticks), np.concatenate(stretch)
+
+
+def _windows(times_us: np.ndarray, groups: np.ndarray, margin_us: float) -> list[tuple[float, float]]:
+    """``[first - margin, last + margin]`` of each group of frames."""
+    return [(times_us[groups == g].min() - margin_us, times_us[groups == g].max() + margin_us)
+            for g in np.unique(groups)]
+
+
+def _in_windows(t: np.ndarray, windows) -> np.ndarray:
+    return np.any([(t >= a) & (t <= b) for a, b in windows], axis=0)
+
+
+def _plan_run(cfg, profile, plan_seed, street, index, key, starts, sizes, route_end):
+    rc = profile.robotcar
+    name = rc.runs[key]
+    frame_dt = 1.0 / rc.camera_hz
+    n_train = (rc.chunks - 1) * rc.frames_per_chunk
+    drive = _run_drive(cfg, profile, street, plan_seed, name, index * RUN_STAGGER_M, route_end)
+    ticks, stretch = _frame_ticks(drive, n_train, starts, sizes, frame_dt)
+    t0_us = run_epoch_us(name) + int(round((rc.lidar_margin_s + 1.5) * 1e6))
+    frame_us = t0_us + np.round(ticks * frame_dt * 1e6).astype(np.int64)
+    chunk = np.where(stretch < 0, np.arange(len(ticks)) // rc.frames_per_chunk + 1, rc.chunks).astype(np.int64)
+    margin_us = rc.lidar_margin_s * 1e6
+    lidar_us = _regular_times(frame_us[0] - margin_us, frame_us[-1] + margin_us, rc.lidar_hz, offset_us=3_217)
+    lidar_us = lidar_us[_in_windows(lidar_us, _windows(frame_us, stretch, margin_us))]
+    ins_us = _regular_times(frame_us[0] - margin_us - 0.5e6, frame_us[-1] + margin_us + 0.5e6, rc.ins_hz,
+                            offset_us=1_113)
+    # VO runs at the camera clock (the frames' own timestamps included) over the INS span, so it
+    # brackets every lms_front scan as real VO does, not just the rendered frames.
+    k_vo = np.arange(int(np.ceil((ins_us[0] - t0_us) / 1e6 / frame_dt)), int(np.floor((ins_us[-1] - t0_us) / 1e6
+                                                                                        / frame_dt)) + 1)
+    vo_us = t0_us + np.round(k_vo * frame_dt * 1e6).astype(np.int64)
+    vo_us = vo_us[(vo_us >= ins_us[0]) & (vo_us <= ins_us[-1])]
+    traffic = build_traffic(cfg.world.traffic, street, stable_seed(plan_seed, "robotcar", name, "traffic"), drive,
+                            TRAFFIC_SIDE)
+    run = RunPlan(name, RUN_CONDITIONS[key], drive.spec, t0_us, frame_us, chunk, stretch, lidar_us, ins_us, vo_us)
+    return run, drive, World(street, traffic)
 
 
 def plan_robotcar(cfg: SynthConfig, profile: SynthProfile, seed: int) -> RobotCarPlan:
-    rc = profile.robotcar
-    frame_dt = 1.0 / rc.camera_hz
-    n_train = (rc.chunks - 1) * rc.frames_per_chunk
-    n_test = rc.frames_per_chunk if rc.test_frames is None else rc.test_frames
-    tau_first = -n_train * frame_dt
-    tau_last = (n_test - 1) * frame_dt
+    starts, sizes, route_end = test_stretch_starts(cfg, profile)
     v_max = cfg.drive.speed_mps[1]
-    history = (tau_last - tau_first + 2 * rc.lidar_margin_s) * v_max + 40.0
-    x_test = history  # centre-line abscissa where the test chunk starts (tau = 0)
-    world = build_world(
-        cfg.world,
-        stable_seed(seed, "robotcar", "world"),
-        (0.0, x_test + (n_test * frame_dt + rc.lidar_margin_s) * v_max + 40.0),
-    )
-    rng = np.random.default_rng(stable_seed(seed, "robotcar", "drive"))
-    # One drive shared by all runs (phases drawn once), so every run's test chunk has the same poses.
-    shared = drive_spec(
-        cfg.drive,
-        rng,
-        x_at_tau0=x_test,
-        tau_start=tau_first - rc.lidar_margin_s - 1.0,
-        tau_end=tau_last + rc.lidar_margin_s + 1.0,
-    )
-    runs = []
-    for i, (key, name) in enumerate(rc.runs.items()):
+    back = (profile.robotcar.lidar_margin_s + 1.5) * v_max + LMS_MAX_RANGE_M
+    street = build_street(cfg.world, stable_seed(seed, "robotcar", "world"), (-back, route_end))
+    runs, drives, worlds = [], {}, {}
+    for index, (key, name) in enumerate(profile.robotcar.runs.items()):
         if key not in RUN_CONDITIONS:
             raise ValueError(f"synth robotcar.runs: unknown run key {key!r}; expected {sorted(RUN_CONDITIONS)}")
-        # Training chunks: a run-specific speed history before the shared test chunk.
-        stop_at = tau_first + 1.5 * rc.frames_per_chunk * frame_dt if rc.stop_s > 0 else None
-        spec = dataclasses.replace(
-            shared,
-            history_offset=HISTORY_SPEED_OFFSET_MPS * (-1) ** i,
-            history_amplitude=3.0,
-            history_phase=float(rng.uniform(0, 2 * np.pi)) + i,
-            stop_at=stop_at,
-            stop_duration=rc.stop_s,
-        )
-        epoch = run_epoch_us(name)
-        t0_us = epoch + int(round((rc.lidar_margin_s + 1.0 - tau_first) * 1e6))
-        k = np.arange(n_train + n_test)
-        frame_us = t0_us + np.round((tau_first + k * frame_dt) * 1e6).astype(np.int64)
-        chunk = np.where(k < n_train, k // rc.frames_per_chunk + 1, rc.chunks).astype(np.int64)
-        lidar_us = _regular_times(
-            frame_us[0] - rc.lidar_margin_s * 1e6, frame_us[-1] + rc.lidar_margin_s * 1e6, rc.lidar_hz, offset_us=3_217
-        )
-        ins_us = _regular_times(
-            frame_us[0] - (rc.lidar_margin_s + 0.5) * 1e6,
-            frame_us[-1] + (rc.lidar_margin_s + 0.5) * 1e6,
-            rc.ins_hz,
-            offset_us=1_113,
-        )
-        # VO runs at the camera clock (the frames' own timestamps included) over the INS span, so it
-        # brackets every lms_front scan as real VO does, not just the rendered frames.
-        k_vo = np.arange(
-            int(np.ceil(((ins_us[0] - t0_us) / 1e6 - tau_first) / frame_dt)),
-            int(np.floor(((ins_us[-1] - t0_us) / 1e6 - tau_first) / frame_dt)) + 1,
-        )
-        vo_us = t0_us + np.round((tau_first + k_vo * frame_dt) * 1e6).astype(np.int64)
-        vo_us = vo_us[(vo_us >= ins_us[0]) & (vo_us <= ins_us[-1])]
-        runs.append(RunPlan(name, RUN_CONDITIONS[key], spec, t0_us, frame_us, chunk, lidar_us, ins_us, vo_us))
-    return RobotCarPlan(world, tuple(runs), cfg.drive.camera_height_m, profile, seed)
+        run, drives[name], worlds[name] = _plan_run(cfg, profile, seed, street, index, key, starts, sizes, route_end)
+        runs.append(run)
+    return RobotCarPlan(street, worlds, drives, tuple(runs), cfg.drive.camera_height_m, profile, seed, starts)
 
 
 def _regular_times(start_us: float, end_us: float, hz: float, offset_us: int) -> np.ndarray:
@@ -174,9 +226,14 @@ def camera_intrinsics() -> np.ndarray:
     )
 
 
+def vehicle_poses(plan: RobotCarPlan, run: RunPlan, t_us) -> np.ndarray:
+    """``T_world_vehicle`` (N,4,4) at timestamps."""
+    return plan.drive(run).ego_poses(run.tau(np.atleast_1d(t_us))) @ t_ego_vehicle(plan.camera_height)
+
+
 def vehicle_pose(plan: RobotCarPlan, run: RunPlan, t_us: int) -> np.ndarray:
     """``T_world_vehicle`` at a timestamp."""
-    return plan.drive(run).ego_pose(float(run.tau(t_us))) @ t_ego_vehicle(plan.camera_height)
+    return vehicle_poses(plan, run, [t_us])[0]
 
 
 def camera_pose(plan: RobotCarPlan, run: RunPlan, t_us: int) -> np.ndarray:
@@ -219,17 +276,22 @@ def render_frame(
     tau = float(run.tau(t_us))
     drive = plan.drive(run)
     t_world_ego = drive.ego_pose(tau)
-    t_world_cam = t_world_ego @ t_ego_vehicle(plan.camera_height) @ rf.G_CAMERA_IMAGE_STEREO
+    g_ego_cam = t_ego_vehicle(plan.camera_height) @ rf.G_CAMERA_IMAGE_STEREO
     r = render_view(
-        plan.world.scene_at(tau),
+        plan.world_of(run).scene_at(tau),
         k_canvas,
-        t_world_cam,
+        t_world_ego @ g_ego_cam,
         rf.STEREO_WIDTH + 2 * m,
         rf.STEREO_HEIGHT + 2 * m,
         condition or run.condition,
         stable_seed(plan.seed, run.name, t_us),
         t_world_ego,
         plan.profile.render_scale,
+        pose_at=lambda dt_s: drive.ego_pose(tau + dt_s) @ g_ego_cam,
+        lens_seed=stable_seed(plan.seed, run.name, "lens"),
+        time_s=tau,
+        config=plan.profile.render,
+        frame_hz=plan.profile.robotcar.camera_hz,
     )
     canvas = np.round(r.rgb * 255.0).astype(np.uint8)
     raw = rf.mosaic_gbrg(rf.distort_canvas(canvas, maps))
@@ -257,16 +319,16 @@ def write_lidar(out: Path, plan: RobotCarPlan, run_index: int, scans_per_batch: 
     beams = rf.lms151_beam_directions()
     angles = np.arctan2(beams[:, 1], beams[:, 0])
     cos_a, sin_a = np.cos(angles), np.sin(angles)
-    drive = plan.drive(run)
     n_beams = len(beams)
     total = 0
+    world = plan.world_of(run)
     for start in range(0, len(run.lidar_us), scans_per_batch):
         times = run.lidar_us[start : start + scans_per_batch]
         taus = run.tau(times)
-        poses = np.stack([drive.ego_pose(float(t)) @ t_ego_vehicle(plan.camera_height) @ g_vehicle_laser for t in taus])
+        poses = vehicle_poses(plan, run, times) @ g_vehicle_laser
         dirs = np.einsum("sij,bj->sbi", poses[:, :3, :3], beams).reshape(-1, 3)
         origins = np.repeat(poses[:, :3, 3], n_beams, axis=0)
-        rng, refl = cast_lidar_timed(plan.world, origins, dirs, np.repeat(taus, n_beams), LMS_MAX_RANGE_M)
+        rng, refl = cast_lidar_timed(world, origins, dirs, np.repeat(taus, n_beams), LMS_MAX_RANGE_M)
         rng, refl = rng.reshape(len(times), n_beams), refl.reshape(len(times), n_beams)
         for i, t_us in enumerate(times):
             ok = np.isfinite(rng[i])
@@ -288,14 +350,12 @@ def write_run_metadata(out: Path, plan: RobotCarPlan, run_index: int) -> None:
     rf.write_timestamps(folder / "stereo.timestamps", run.frame_us, run.frame_chunk)
     rf.write_timestamps(folder / "lms_front.timestamps", run.lidar_us, _chunk_of(run, run.lidar_us))
     g_vehicle_ins = se3_from_xyzrpy(*rf.EXTRINSICS_INS)
-    ned = t_ned_world()
-    t_ned_ins = np.stack([ned @ vehicle_pose(plan, run, int(t)) @ g_vehicle_ins for t in run.ins_us])
+    t_ned_ins = t_ned_world() @ vehicle_poses(plan, run, run.ins_us) @ g_vehicle_ins
     pos = t_ned_ins[:, :3, 3]
     vel = np.gradient(pos, run.ins_us / 1e6, axis=0)
     rf.write_ins(folder / "gps" / "ins.csv", run.ins_us, t_ned_ins, vel)
-    rf.write_vo(folder / "vo" / "vo.csv", run.vo_us, np.stack([vehicle_pose(plan, run, int(t)) for t in run.vo_us]))
-    vehicle = np.stack([vehicle_pose(plan, run, int(t)) for t in run.frame_us])
-    cams = vehicle @ rf.G_CAMERA_IMAGE_STEREO
+    rf.write_vo(folder / "vo" / "vo.csv", run.vo_us, vehicle_poses(plan, run, run.vo_us))
+    cams = vehicle_poses(plan, run, run.frame_us) @ rf.G_CAMERA_IMAGE_STEREO
     lines = ["timestamp," + ",".join(f"m{r}{c}" for r in range(4) for c in range(4))]
     lines += [f"{int(t)}," + ",".join(repr(float(v)) for v in m.ravel()) for t, m in zip(run.frame_us, cams)]
     path = folder / "synthetic_gt" / "poses.csv"

@@ -23,33 +23,33 @@ class Surface:
     normal: np.ndarray  # (N,3) unit
     material: np.ndarray  # (N,)
     albedo: np.ndarray  # (N,3) in [0,1]
-    window_light: np.ndarray  # (N,) 1 where a facade window is lit at night
-    car_light: np.ndarray  # (N,3) colour of head/tail lamps on emissive cars (0 elsewhere)
-    lamp_head: np.ndarray  # (N,) 1 on street-lamp heads
+    window_light: np.ndarray  # (N,) 1 where a facade window is lit (its interior light is on)
+    head_lamp: np.ndarray  # (N,) 1 on the head-lamp lenses of vehicles that carry lights
+    tail_lamp: np.ndarray  # (N,) 1 on their tail lamps
+    lamp_head: np.ndarray  # (N,) on heads of working street lamps: 1 on the bottom (the refractor), 0.2 on the sides
 
 
 def _frac(x):
     return x - np.floor(x)
 
 
-def _ground_albedo(scene, p, material, seed):
-    road = scene.road
-    x, y = p[:, 0], p[:, 1]
-    n = len(p)
-    alb = np.zeros((n, 3), np.float32)
-    d = road.lateral_offset(x, y).astype(np.float32)
-    ad = np.abs(d)
-    # Asphalt: grey aggregate at several scales plus repaired patches.
+def _asphalt(road, x, y, ad, seed):
+    """Grey aggregate at several scales, repaired patches and painted lines."""
     grain = fbm(x * 1.7, y * 1.7, seed + 1, octaves=4) - 0.5
     fine = value_noise(x * 11.0, y * 11.0, seed + 2) - 0.5
     patch = fbm(x * 0.12, y * 0.12, seed + 3, octaves=2)
     g = 0.24 + 0.13 * grain + 0.07 * fine - 0.05 * (patch > 0.62)
     centre_dash = (ad < 0.08) & (_frac(x / 9.0) < 0.36)
-    edge_line = np.abs(ad - (road.half_width - 2.1)) < 0.07
-    paint = (centre_dash | edge_line) & (fbm(x * 3.0, y * 3.0, seed + 4, octaves=2) > 0.25)
+    edge_line = np.abs(ad - road.edge_line_offset(x)) < 0.07
+    paint = centre_dash | edge_line
+    if paint.any():
+        paint[paint] = fbm(x[paint] * 3.0, y[paint] * 3.0, seed + 4, octaves=2) > 0.25
     g = np.where(paint, 0.78 + 0.08 * grain, g)
-    asphalt = np.stack([g, g, g * 1.04], -1)
-    # Pavement: square slabs with joints; beyond it a verge of grass and gravel.
+    return np.stack([g, g, g * 1.04], -1)
+
+
+def _pavement(x, y, seed):
+    """Square slabs with joints."""
     slab = 1.25
     cx, cy = np.floor(x / slab), np.floor(y / slab)
     joint = (np.minimum(_frac(x / slab), 1 - _frac(x / slab)) < 0.025) | (
@@ -57,17 +57,40 @@ def _ground_albedo(scene, p, material, seed):
     )
     pv = 0.50 + 0.10 * (cell_random(cx, cy, seed + 5) - 0.5) + 0.12 * (fbm(x * 4, y * 4, seed + 6, 3) - 0.5)
     pv = np.where(joint, pv * 0.6, pv)
-    pavement = np.stack([pv, pv * 0.98, pv * 0.94], -1)
-    verge_noise = fbm(x * 2.5, y * 2.5, seed + 7, 4)
-    verge = np.stack([0.20 + 0.2 * verge_noise, 0.32 + 0.25 * verge_noise, 0.12 + 0.1 * verge_noise], -1)
-    beyond = ad > road.half_width + road.pavement_width
-    kerb_g = 0.60 + 0.12 * (fbm((x + y) * 3.0, p[:, 2] * 8.0, seed + 8, 3) - 0.5)
-    kerb = np.stack([kerb_g, kerb_g, kerb_g * 0.97], -1)
-    alb[:] = np.where(
-        (material == W.ASPHALT)[:, None],
-        asphalt,
-        np.where((material == W.KERB)[:, None], kerb, np.where(beyond[:, None], verge, pavement)),
-    )
+    return np.stack([pv, pv * 0.98, pv * 0.94], -1)
+
+
+def _verge(x, y, seed):
+    """Grass and gravel beyond the pavement."""
+    n = fbm(x * 2.5, y * 2.5, seed + 7, 4)
+    return np.stack([0.20 + 0.2 * n, 0.32 + 0.25 * n, 0.12 + 0.1 * n], -1)
+
+
+def _kerb(x, y, z, seed):
+    g = 0.60 + 0.12 * (fbm((x + y) * 3.0, z * 8.0, seed + 8, 3) - 0.5)
+    return np.stack([g, g, g * 0.97], -1)
+
+
+def _ground_albedo(scene, p, material, seed):
+    """Albedo of ground points; each material's texture is evaluated on its own points only."""
+    road = scene.road
+    x, y = p[:, 0], p[:, 1]
+    alb = np.zeros((len(p), 3), np.float32)
+    d = road.lateral_offset(x, y).astype(np.float32)
+    ad = np.abs(d)
+    asphalt = material == W.ASPHALT
+    kerb = material == W.KERB
+    beyond = material == W.GRASS
+    pavement = ~asphalt & ~kerb & ~beyond
+    verge = ~asphalt & ~kerb & beyond
+    for sel, texture in (
+        (asphalt, lambda: _asphalt(road, x[asphalt], y[asphalt], ad[asphalt], seed)),
+        (pavement, lambda: _pavement(x[pavement], y[pavement], seed)),
+        (verge, lambda: _verge(x[verge], y[verge], seed)),
+        (kerb, lambda: _kerb(x[kerb], y[kerb], p[kerb, 2], seed)),
+    ):
+        if sel.any():
+            alb[sel] = texture()
     return alb, d
 
 
@@ -128,7 +151,8 @@ def surfaces(
     material = np.zeros(n, np.int32)
     albedo = np.zeros((n, 3), np.float32)
     window_light = np.zeros(n, np.float32)
-    car_light = np.zeros((n, 3), np.float32)
+    head_lamp = np.zeros(n, np.float32)
+    tail_lamp = np.zeros(n, np.float32)
     lamp_head = np.zeros(n, np.float32)
     world_seed = 1234
 
@@ -136,7 +160,7 @@ def surfaces(
     if g.any():
         mat = index[g]
         alb, d = _ground_albedo(scene, p[g], mat, world_seed)
-        nrm = np.tile(np.array([0, 0, 1], np.float32), (int(g.sum()), 1))
+        nrm = scene.road.ground_normal(p[g][:, 0]).astype(np.float32)  # h(X): tilted on slopes
         kerb = mat == W.KERB
         if kerb.any():
             th = scene.road.heading(p[g][kerb, 0])
@@ -190,27 +214,14 @@ def surfaces(
         if trunk.any():
             bark = 0.6 + 0.7 * (fbm(u[trunk] * 5.0, v[trunk] * 1.2, 22, 4) - 0.2)
             alb[trunk] = col[trunk] * bark[:, None]
-        lamp = mat == W.LAMP
-        lh = np.zeros(len(j), np.float32)
-        lh[lamp] = 1.0
-        lamp_head[b] = lh
-        # Head lamps (white) on the front face and tail lamps (red) on the back of emissive cars.
-        body = (mat == W.CAR_BODY) & (boxes.emissive[j] > 0) & (axis == 0)
-        if body.any():
-            lamp_u = np.abs(ly[body]) > 0.45
-            lamp_u &= np.abs(ly[body]) < 0.80
-            lamp_v = (lz[body] > 0.0) & (lz[body] < 0.18)
-            on = lamp_u & lamp_v
-            front = f[body] == 1
-            cl = (
-                np.where(
-                    front[:, None], np.array([1.0, 0.97, 0.9], np.float32), np.array([0.9, 0.05, 0.03], np.float32)
-                )
-                * on[:, None]
-            )
-            tmp = np.zeros((len(j), 3), np.float32)
-            tmp[body] = cl
-            car_light[b] = tmp
+        # Working lamp heads glow (emissive > 0; dead lamps are dark): most on the refractor underneath.
+        lamp = (mat == W.LAMP) & (boxes.emissive[j] > 0)
+        lamp_head[b] = np.where(lamp, np.where(f == 4, 1.0, np.where(f == 5, 0.0, 0.2)), 0.0)
+        # Head lamps on the front face and tail lamps on the back of cars that carry lights.
+        on = (mat == W.CAR_BODY) & (boxes.emissive[j] > 0) & (axis == 0)
+        on &= (np.abs(ly) > 0.45) & (np.abs(ly) < 0.80) & (lz > 0.0) & (lz < 0.18)
+        head_lamp[b] = on & (f == 1)
+        tail_lamp[b] = on & (f == 0)
         albedo[b] = np.clip(alb, 0, 1)
 
     sp = kind == SPHERE
@@ -225,4 +236,4 @@ def surfaces(
         shade = 0.45 + 0.9 * (leaf - 0.35) + 0.35 * (fine - 0.5)
         albedo[sp] = np.clip(scene.spheres.colour[k] * shade[:, None], 0, 1)
 
-    return Surface(p.astype(np.float32), normal, material, albedo, window_light, car_light, lamp_head)
+    return Surface(p.astype(np.float32), normal, material, albedo, window_light, head_lamp, tail_lamp, lamp_head)
