@@ -33,23 +33,62 @@ stages:
           cache: false
 
   synth_check:
-    desc: Figures of the synthetic world against its exact ground truth (warping, reader, devkit).
+    # The world is re-rendered from the tree's own params (the tree changes with the renderer's code), so
+    # data/raw/synthetic stands for the renderer; the realism figures render paired frames (~1 min).
+    desc: Figures of the synthetic world against its exact ground truth (warping, reader, devkit) and how hard it is (realism).
     cmd: python -m stages synth-check --root data/raw/synthetic --out metrics/synthetic.json
     deps:
       - data/raw/synthetic
       - pipeline/synthetic/checks.py
       - pipeline/synthetic/nuscenes_check.py
+      - pipeline/synthetic/paired.py
+      - pipeline/synthetic/realism.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/transforms.py
       - pipeline/geometry/rotations.py
       - pipeline/geometry/camera.py
       - pipeline/data/robotcar/raw.py
       - pipeline/data/depth_png.py
+      - pipeline/data/depth_prior.py
       - pipeline/data/nuscenes/conditions.py
       - pipeline/data/errors.py
+      - pipeline/config/realism.py
+      - stages/synth.py
+    params:
+      - realism.check_frames
+      - realism.depth_frames
+      - realism.prior_cell_px
+      - realism.prior_stretch_m
+      - realism.prior_cap_m
     metrics:
       - metrics/synthetic.json:
           cache: false
+
+  synth_paired:
+    # The translation score's inputs: the synthetic day TEST frames rendered under every condition of their
+    # dataset (same geometry, pose and traffic) and processed exactly as the extraction processes raw frames.
+    desc: Paired renders of the synthetic test frames (day / night / rain of the same frames), processed as extracted.
+    cmd: python -m stages synth-paired --root data/raw/synthetic --out data/interim/paired
+    deps:
+      - data/raw/synthetic
+      - pipeline/synthetic/paired.py
+      - pipeline/synthetic/paired_writer.py
+      - pipeline/data/paired_renders.py
+      - pipeline/data/robotcar
+      - pipeline/data/nuscenes
+      - pipeline/data/images.py
+      - pipeline/data/depth_png.py
+      - pipeline/data/errors.py
+      - pipeline/config/realism.py
+      - pipeline/config/extract.py
+      - stages/synth.py
+    params:
+      - realism.score_frames
+      - extract.robotcar.setting
+      - extract.robotcar.settings
+      - extract.nuscenes.size
+    outs:
+      - data/interim/paired
 
   raw_index_robotcar:
     # A small fingerprint of the raw tree (content of timestamps, poses, camera models, test lists; names and
@@ -274,6 +313,48 @@ stages:
         - metrics/translate_test/${key}.json:
             cache: false
 
+  gan_score:
+    # The translation score (headline figure of a GAN): translated day test frames against the SAME frames
+    # rendered under the target condition (paired renders), beside the identity and a histogram-match
+    # baseline; G_B's way back too. Real data has no paired renders: the metrics then give the reason.
+    foreach: ${translation.targets}
+    do:
+      desc: Score the ${item.dataset} ${item.target} GAN on paired renders of the synthetic test frames.
+      cmd: python -m stages gan score --dataset ${item.dataset} --target ${item.target} --model models/cyclegan/${key} --paired data/interim/paired/${item.dataset} --frames data/interim/${item.dataset} --metrics metrics/gan_score/${key}.json
+      deps:
+        - models/cyclegan/${key}
+        - data/interim/paired/${item.dataset}
+        - data/interim/${item.dataset}/frames.parquet
+        - data/interim/${item.dataset}/images
+        - pipeline/translation/score.py
+        - pipeline/translation/stats.py
+        - pipeline/translation/domains.py
+        - pipeline/translation/translate.py
+        - pipeline/translation/train.py
+        - pipeline/translation/pool.py
+        - pipeline/translation/schedule.py
+        - pipeline/translation/images.py
+        - pipeline/data/samples.py
+        - pipeline/utils/atomic.py
+        - pipeline/utils/hashing.py
+        - pipeline/models/cyclegan.py
+        - pipeline/models/checkpoint.py
+        - pipeline/data/paired_renders.py
+        - pipeline/data/images.py
+        - pipeline/data/manifest.py
+        - pipeline/data/errors.py
+        - pipeline/config/schema.py
+        - pipeline/config/loader.py
+        - pipeline/config/translation.py
+        - stages/gan_score.py
+      params:
+        - translation.source
+        - translation.translate_batch_size
+        - extract.${item.dataset}.root
+      metrics:
+        - metrics/gan_score/${key}.json:
+            cache: false
+
   pairs:
     foreach: [robotcar, nuscenes]
     do:
@@ -370,6 +451,7 @@ stages:
         - data/translated/test-time/${item}
         - pipeline/evaluation/__init__.py
         - pipeline/evaluation/bootstrap.py
+        - pipeline/evaluation/clusters.py
         - pipeline/evaluation/evaluate.py
         - pipeline/evaluation/inference.py
         - pipeline/evaluation/metrics.py
@@ -391,6 +473,7 @@ stages:
         - pipeline/geometry/pose_errors.py
         - pipeline/utils/device.py
         - pipeline/data/depth_png.py
+        - pipeline/data/depth_prior.py
         - pipeline/data/images.py
         - pipeline/data/manifest.py
         - pipeline/data/robotcar/groundtruth.py
@@ -410,6 +493,9 @@ stages:
         - eval.bins_m
         - eval.qualitative_per_condition
         - eval.mean_depth_baseline
+        - eval.prior_cell_px
+        - eval.cluster_stretch_m
+        - eval.cluster_fallback_frames
         - eval.confidence
         - eval.bootstrap_resamples
         - eval.bootstrap_seed

@@ -7,28 +7,104 @@ synth:
   profile: default          # which entry of `profiles` `dvc repro` renders
   workers: 2                # processes; outputs do not depend on it
   world:                    # street layout (metres); ranges are [low, high] of uniform draws
-    road_half_width_m: 6.0  # 3.5 m lane + 2 m parking strip (+ 0.5 m) each side of the centre line
-    pavement_width_m: 3.5
+    street_types:           # section types along a route (drawn by weight between junctions)
+      residential:          # one lane each way, parking both sides, front gardens, low houses
+        weight: 0.3
+        parking_m: 2.0
+        parked_car_probability: 0.65
+        pavement_m: [1.8, 2.6]
+        building_setback_m: [2.0, 7.0]
+        building_width_m: [6.0, 12.0]
+        building_height_m: [5.0, 10.0]
+        building_gap_m: [0.0, 3.0]
+        tree_spacing_m: [25.0, 60.0]
+        lamp_sides: 1
+      narrow:               # old-town street: no parking, buildings at the pavement line
+        weight: 0.15
+        parking_m: 0.0
+        pavement_m: [1.4, 2.2]
+        verge: paved
+        building_setback_m: [0.0, 0.8]
+        building_width_m: [5.0, 14.0]
+        building_height_m: [7.0, 14.0]
+        building_gap_m: [0.0, 1.0]
+        lamp_sides: 1
+      boulevard:            # two lanes each way, wide pavements, tree rows, tall blocks
+        weight: 0.25
+        lanes_per_direction: 2
+        parking_m: 2.5
+        parked_car_probability: 0.5
+        pavement_m: [4.0, 6.0]
+        verge: paved
+        building_setback_m: [0.0, 2.0]
+        building_width_m: [12.0, 30.0]
+        building_height_m: [14.0, 26.0]
+        tree_spacing_m: [10.0, 16.0]
+        lamp_spacing_m: [25.0, 35.0]
+      square:               # one side an open paved square, buildings behind it
+        weight: 0.1
+        parking_m: 0.0
+        pavement_m: [3.0, 5.0]
+        verge: paved
+        open_side: square
+        open_depth_m: [25.0, 50.0]
+        building_height_m: [10.0, 20.0]
+      car_park:             # one side a car park (rows of bays), low retail behind
+        weight: 0.1
+        parking_m: 0.0
+        parked_car_probability: 0.6
+        pavement_m: [2.0, 3.0]
+        open_side: car_park
+        open_depth_m: [30.0, 60.0]
+        building_height_m: [5.0, 9.0]
+      park_edge:            # one side a park (grass and trees, no buildings)
+        weight: 0.1
+        parking_m: 2.0
+        parked_car_probability: 0.4
+        pavement_m: [2.0, 3.0]
+        open_side: park
+        open_depth_m: [40.0, 90.0]
+        tree_spacing_m: [14.0, 24.0]
+    section_length_m: [80.0, 250.0]  # junctions (side streets) this far apart
+    side_street_half_width_m: [3.5, 5.5]
+    side_street_pavement_m: [1.5, 3.0]
+    side_street_length_m: [50.0, 120.0]
+    cross_junction_probability: 0.4  # side streets on both sides (else one)
+    turn_probability: 0.6   # a section holds a turn of turn_angle_deg at turn_radius_m
+    turn_angle_deg: [15.0, 40.0]
+    turn_radius_m: [45.0, 150.0]
+    max_heading_deg: 45.0
+    max_grade: 0.04         # slopes up to +-4 %
+    grade_length_m: [60.0, 220.0]
+    vertical_curve_m: 40.0
+    lane_width_m: 3.5
     kerb_height_m: 0.14
-    curve_amplitude_m: 14.0 # gentle turns: min curve radius ~ 300 m
-    curve_wavelength_m: 420.0
-    building_width_m: [7.0, 22.0]
+    building_width_m: [7.0, 22.0]    # building ranges of types that give none
     building_depth_m: [8.0, 16.0]
     building_height_m: [6.0, 22.0]
     building_setback_m: [0.3, 5.0]
     building_gap_m: [0.0, 5.0]
-    parked_car_probability: 0.55
-    lamp_spacing_m: 28.0
-    trees_per_lamp_gap: 2
-    moving_cars_per_km: 14.0
-    moving_speed_mps: [7.0, 13.0]
-    oncoming_lane_offset_m: 1.75
-    moving_span_m: 300.0
-    margin_m: 220.0
+    lamp_dead_probability: 0.12
+    margin_m: 220.0         # world built this far beyond the driven route (view distance)
+    traffic:                # road users, drawn anew for every traversal (per km of road)
+      oncoming_per_km: 14.0
+      outer_lane_per_km: 10.0
+      moving_speed_mps: [7.0, 13.0]
+      van_share: 0.15
+      bus_share: 0.08
+      lead_hold_s: [8.0, 30.0]  # the vehicle ahead keeps pace this long...
+      lead_free_s: [20.0, 70.0] # ...then none for this long
+      lead_gap_m: [9.0, 30.0]
+      lead_gap_wobble: 0.2
+      lead_far_m: 90.0
+      lead_closing_mps: 3.5
+      pedestrians_per_km: 30.0
+      cyclists_per_km: 5.0
   drive:
     speed_mps: [5.0, 15.0]  # urban driving (issue 2)
     speed_period_s: 9.0
-    lane_offset_m: -1.75    # right-hand lane centre
+    lane_centre_m: 1.75     # inner lane centre, on the dataset's side (RobotCar/Singapore left, Boston right)
+    lane_wobble_m: 0.25
     camera_height_m: 1.5
     yaw_wobble_rad: 0.006
     pitch_wobble_rad: 0.003
@@ -39,10 +115,17 @@ synth:
         chunks: 6
         frames_per_chunk: 3
         lidar_margin_s: 4.5 # covers the +-4 s GT accumulation window
+        test_stretch_gap_m: 0.0   # the test frames right after the training frames (one laser window)
       nuscenes:
         scenes_per_condition: {train: 1, val: 1}
         keyframes_per_scene: 2
         lidar_azimuth_steps: 542
+      render:               # renderer quality knobs (every effect is on; these are cheaper settings)
+        shadowed_lamps: 2   # per surface point, its 2 nearest lamps cast shadow rays
+        lamp_reach_m: 80.0
+        motion_blur_taps: 4
+        glare_downsample: 4
+        glossy_downsample: 2
     default:                # the demo (make demo <= 7 min in all): ~1.5 min on 2 cores
       render_scale: 0.3     # 384x288 rays for a 1280x960 frame (training runs at 192x96)
       robotcar:
@@ -50,23 +133,39 @@ synth:
         frames_per_chunk: 20
         lidar_margin_s: 4.5 # covers the +-4 s GT accumulation window
         stop_s: 0.8         # a short stop in chunk 2 (training) so static-frame filtering has work to do
+        test_stretches: 5   # the 20 test frames: 5 stretches of 4, >= 100 m of street apart
+        test_stretch_gap_m: 100.0
       nuscenes:
         scenes_per_condition: {train: 2, val: 1}
         keyframes_per_scene: 4
         lidar_azimuth_steps: 1084
-    bench:                  # the claims benchmark (issue 12; reports/bench_claims.md): ~20 min on 2 cores.
+      render:
+        shadowed_lamps: 3   # K nearest lamps of each point with shadow rays (farther ones unshadowed)
+        lamp_reach_m: 120.0 # lamps (and lit vehicles) farther from the camera are ignored
+        motion_blur_taps: 6 # at most this many samples along the flow over the exposure
+        glare_downsample: 4 # wide glare halos at 1/4 of the render resolution
+        glossy_downsample: 2
+    bench:                  # the claims benchmark (issue 12; reports/bench_claims.md)
       render_scale: 0.3     # Use with extract.robotcar.test_stride=10: 170 test frames per condition
       robotcar:
         chunks: 6
         frames_per_chunk: 80      # 400 training frames per run (5 chunks)
-        test_frames: 1700         # chunk 6: ~106 s of driving, ~1.05 km of street
+        test_frames: 1700         # chunk 6: 20 stretches of 85 frames (~5 s, ~50 m of street each)...
+        test_stretches: 20
+        test_stretch_gap_m: 150.0 # ...at least 150 m of street apart (independent samples)
         lidar_margin_s: 4.5
         stop_s: 0.8
       nuscenes:
-        scenes_per_condition: {train: 24, val: 4}  # 4 test scenes (40 keyframes) per condition; 24 train
-                                                   # scenes: 216 md4all (day-clear) training samples
+        scenes_per_condition: {train: 24, val: 12} # 12 val streets x 3 conditions (120 keyframes per condition);
+                                                   # 24 train scenes: 216 md4all (day-clear) training samples
         keyframes_per_scene: 10
         lidar_azimuth_steps: 1084
+      render:
+        shadowed_lamps: 4
+        lamp_reach_m: 120.0
+        motion_blur_taps: 8
+        glare_downsample: 4
+        glossy_downsample: 2
 
 extract:
   # Raw dataset trees -> frame manifests (issue 3). Roots default to the synthetic world; point them
@@ -222,6 +321,8 @@ loss:
                                       # alone it does not stop the learned-pose collapse: bench_selfsup.md R8)
   sd_teacher: self                    # easy-branch net: self (the paper: the depth net, no grad) | ema (mean
   sd_teacher_decay: 0.99              # teacher: a moving average of it; stable with learned poses, issue 11)
+  sd_easy_batchnorm: batch            # BatchNorm in the easy pass: batch (its own batch statistics, running statistics
+                                      # untouched) | update (a plain train-mode pass: running statistics drift to day)
 
 train:
   seed: 0
@@ -289,9 +390,24 @@ eval:
   batch_size: 8                       # images per forward pass (results do not depend on it)
   bins_m: [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 65, 70, 75, 80]   # abs_rel-by-distance bin edges
   qualitative_per_condition: 2        # input | prediction | GT rows per condition in the figure
-  mean_depth_baseline: true           # also score the leave-one-out per-pixel mean GT depth (and always flat)
+  mean_depth_baseline: true           # also score the mean GT depth of the other clusters' test images (and always flat)
+  prior_cell_px: 10                   # ... averaged over square cells of this many GT pixels (pipeline/data/depth_prior.py)
+  cluster_stretch_m: 100              # test-set clusters: RobotCar stretches of this travelled distance; nuScenes scenes
+  cluster_fallback_frames: 10         # RobotCar frames without a pose: stretches of this many consecutive frames
   confidence: 0.95                    # percentile-bootstrap interval of every mean metric (metrics: <cond>.ci.<cap>)
   bootstrap_resamples: 2000           # resamples of the test images per condition and cap
   bootstrap_seed: 0                   # with the condition and cap: reruns give the same intervals
   test_time_translation: false        # true: night / rain test images translated back to day first (stage
                                       # gan_translate_test, G_B): Table 1's Monodepth2 + CycleGAN with train.data=day
+
+realism:
+  # How hard the synthetic world is, from paired renders (one frame rendered under several conditions;
+  # synthetic world only). Figures: metrics/synthetic.json "realism" (pipeline/synthetic/realism.py) and the
+  # translation score metrics/gan_score/<key>.json (pipeline/translation/score.py).
+  check_frames: 6                     # frames per dataset rendered day / night (2 noise seeds) / rain, and their
+                                      # renderer decomposition, for synth_check (~1 min on the default profile)
+  score_frames: 8                     # day TEST frames per dataset rendered under every target condition (gan_score)
+  depth_frames: 200                   # GT depth maps per dataset (evenly spaced) for the depth-spread and prior figures
+  prior_cell_px: 10                   # mean-depth prior: square cells of this many GT pixels (pipeline/data/depth_prior.py)
+  prior_stretch_m: 100                # RobotCar prior clusters: stretches of this travelled distance (nuScenes: scenes)
+  prior_cap_m: {robotcar: 60, nuscenes: 80}   # GT scored up to this depth (metres)

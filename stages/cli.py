@@ -13,6 +13,7 @@ from stages import (
     evaluate,
     export,
     extract,
+    gan_score,
     gan_train,
     gan_translate,
     gan_translate_test,
@@ -36,6 +37,7 @@ app = typer.Typer(
 )
 app.command("synth")(synth.synth)
 app.command("synth-check")(synth.synth_check)
+app.command("synth-paired")(synth.synth_paired)
 app.command("show-metrics")(show.show_metrics)
 app.add_typer(extract.app, name="extract")
 gan = typer.Typer(
@@ -45,6 +47,7 @@ gan = typer.Typer(
 gan.command("train")(gan_train.train)
 gan.command("translate")(gan_translate.translate)
 gan.command("translate-test")(gan_translate_test.translate_test)
+gan.command("score")(gan_score.score)
 app.add_typer(gan, name="gan")
 app.command("pairs")(pairs.pairs)
 app.command("summary")(summary.summary)

@@ -71,14 +71,47 @@ def synth_check(
     set_: SetOption = None,
 ) -> None:
     """Measure the synthetic world against its own ground truth: warping consistency per condition,
-    the RobotCar reader's recovery of the rendered image, and the official nuScenes devkit's
-    lidar-to-camera projection against the ground-truth depth. The world is rebuilt from the params
-    recorded in ROOT/synthetic_summary.json (those that wrote the tree); --params is only validated."""
+    the RobotCar reader's recovery of the rendered image, the official nuScenes devkit's
+    lidar-to-camera projection against the ground-truth depth, and how hard the world is (`realism`:
+    paired renders of realism.check_frames frames, the GT depth spread and the mean-depth prior). The
+    world is rebuilt from the params recorded in ROOT/synthetic_summary.json (those that wrote the
+    tree); only the realism section of --params is read."""
     from pipeline.synthetic.checks import run_checks
 
-    load(params, set_)
-    if not (root / "robotcar").is_dir() or not (root / "nuscenes").is_dir():
-        fail(f"{root}: expected robotcar/ and nuscenes/ written by `promptmono synth --out {root}`")
-    report = run_checks(root, frames)
+    cfg = load(params, set_)
+    _require_tree(root)
+    report = run_checks(root, frames, cfg.realism)
     write_metrics(out, report)
     typer.echo(json.dumps(report, indent=2, sort_keys=True))
+
+
+def _require_tree(root: Path) -> None:
+    if not (root / "robotcar").is_dir() or not (root / "nuscenes").is_dir():
+        fail(f"{root}: expected robotcar/ and nuscenes/ written by `promptmono synth --out {root}`")
+
+
+def synth_paired(
+    root: Annotated[Path, typer.Option(help="A tree written by `promptmono synth`.")],
+    out: Annotated[Path, typer.Option(help="Output: OUT/DATASET/CONDITION/ images, OUT/DATASET/paired.json.")],
+    params: ParamsOption = Path("params.yaml"),
+    set_: SetOption = None,
+) -> None:
+    """Render realism.score_frames day TEST frames of each dataset under every condition of that dataset (same
+    geometry, pose and traffic), processed exactly as `promptmono extract` processes raw frames (the
+    extract.robotcar setting's crop and size, extract.nuscenes.size), for the translation score (`gan
+    score`). The world is rebuilt from ROOT/synthetic_summary.json."""
+    from pipeline.config import SynthConfig, build
+    from pipeline.synthetic import paired, paired_writer
+    from pipeline.synthetic.generate import SUMMARY_FILE, make_plans
+
+    cfg = load(params, set_)
+    _require_tree(root)
+    summary = json.loads((root / SUMMARY_FILE).read_text())
+    plans = make_plans(build(SynthConfig, summary["params"], "synth"), summary["profile"], summary["seed"])
+    n = cfg.realism.score_frames
+    refs = {"robotcar": paired.robotcar_score_frames(plans, n), "nuscenes": paired.nuscenes_score_frames(plans, n)}
+    rc = cfg.extract.robotcar
+    source = {"profile": summary["profile"], "seed": summary["seed"]}
+    written = paired_writer.write_paired(plans, refs, root, rc.settings[rc.setting], tuple(cfg.extract.nuscenes.size),
+                                         out, source)
+    typer.echo(json.dumps(written, indent=2, sort_keys=True))

@@ -15,6 +15,7 @@ from pipeline.config.loss import LossConfig
 from pipeline.config.model import ModelConfig, PoseConfig
 from pipeline.config.pairs import IDENTITY_VIEW, PairsConfig, PairsDatasetConfig
 from pipeline.config.params import Params
+from pipeline.config.realism import RealismConfig
 from pipeline.config.schema import ConfigError, build, to_dict
 from pipeline.config.synth import (
     DriveConfig,
@@ -52,6 +53,7 @@ __all__ = [
     "PairsConfig",
     "PairsDatasetConfig",
     "Params",
+    "RealismConfig",
     "RobotCarExtractConfig",
     "RobotCarSynthConfig",
     "SOURCE_CONDITION",

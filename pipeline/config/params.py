@@ -9,6 +9,7 @@ from pipeline.config.extract import ExtractConfig
 from pipeline.config.loss import LossConfig
 from pipeline.config.model import ModelConfig, PoseConfig
 from pipeline.config.pairs import PairsConfig
+from pipeline.config.realism import RealismConfig
 from pipeline.config.synth import SynthConfig
 from pipeline.config.train import TrainConfig
 from pipeline.config.translation import TranslationConfig
@@ -27,3 +28,4 @@ class Params:
     loss: LossConfig = field(default_factory=LossConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    realism: RealismConfig = field(default_factory=RealismConfig)

@@ -7,6 +7,12 @@
 * ``robotcar_reader``: the RobotCar reader path (GBRG demosaic + LUT undistortion) against the
   undistorted render of the same frame (re-rendered: rendering is deterministic).
 * ``nuscenes_devkit``: the official devkit's ``map_pointcloud_to_image`` against GT depth.
+* ``realism``: how hard the world is (:mod:`pipeline.synthetic.realism` defines every figure): per dataset,
+  on paired renders of ``realism.check_frames`` frames (:mod:`pipeline.synthetic.paired`, rendered from the
+  plans, not read from the tree) the lookup-table R^2 of each condition from day, the night pixels below
+  SNR 1 and the night frames with saturated glare; from the renderer's decomposition the day pixels without
+  direct sun and the rain road pixels dominated by the reflection; on the tree's dense GT depth (``synthetic_gt``) the
+  spread of the test frames' 90th-percentile depth and the leave-one-cluster-out mean-depth prior.
 """
 
 from __future__ import annotations
@@ -17,14 +23,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.config import SynthConfig, build
+from pipeline.config import SOURCE_CONDITION, RealismConfig, SynthConfig, build
 from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.robotcar import raw as rc_raw
 from pipeline.geometry.camera import inverse_warp
 from pipeline.geometry.transforms import quat_wxyz_to_matrix, se3_inverse
 from pipeline.synthetic import nuscenes_format as nf
-from pipeline.synthetic import robotcar_writer
-from pipeline.synthetic.generate import SUMMARY_FILE, make_plans
+from pipeline.synthetic import paired, robotcar_writer
+from pipeline.synthetic import realism as rz
+from pipeline.synthetic.generate import SUMMARY_FILE, Plans, make_plans
 from pipeline.synthetic.nuscenes_check import devkit_projection_check
 
 
@@ -151,7 +158,116 @@ def nuscenes_warp_checks(root: Path, pairs: int) -> dict:
     return by_condition
 
 
-def run_checks(root: Path, pairs: int = 6) -> dict:
+#: figure key of a target condition in the lookup figures
+CONDITION_FIGURE = {"night": "night", "day-rain": "rain"}
+def appearance_figures(plans: Plans, twin: Plans, refs: list[paired.FrameRef]) -> dict:
+    """Lookup R^2 of every target condition from day; night SNR and glare (renders quantised to 8 bits)."""
+    dataset = refs[0].dataset
+    maps = robotcar_writer.distortion_maps(plans.robotcar.profile) if dataset == "robotcar" else None
+    folds = rz.halves([r.group for r in refs])
+    day = [rz.quantise_8bit(paired.render(plans, r, SOURCE_CONDITION, maps).rgb) for r in refs]
+    out: dict = {"frames": len(refs), "folds": [int((folds == k).sum()) for k in (0, 1)]}
+    for condition in paired.dataset_conditions(plans, dataset)[1:]:
+        if condition == "night":
+            pairs = [paired.render_pair(plans, twin, r, condition, maps) for r in refs]
+            target = [rz.quantise_8bit(a.rgb) for a, _ in pairs]
+            out["night_low_snr_fraction"] = round(rz.low_snr_fraction(
+                [(t, rz.quantise_8bit(b.rgb)) for t, (_, b) in zip(target, pairs)], [a.depth for a, _ in pairs]), 4)
+            out["night_glare_frame_fraction"] = round(rz.glare_frame_fraction(
+                [np.round(t * rz.FULL_SCALE).astype(np.uint8) for t in target]), 4)
+        else:
+            target = [rz.quantise_8bit(paired.render(plans, r, condition, maps).rgb) for r in refs]
+        out[f"{CONDITION_FIGURE.get(condition, condition)}_from_day_lookup_r2"] = round(
+            rz.lookup_r2(day, target, folds), 4)
+    return out | decomposition_figures(plans, refs)
+
+
+def decomposition_figures(plans: Plans, refs: list[paired.FrameRef]) -> dict:
+    """From the renderer's decomposition: day pixels without direct sun, night pixels below SNR 1 in the
+    light (the renderer's expected SNR of linear luminance), rain road pixels dominated by the reflection."""
+    day = [paired.render_diagnostics(plans, r, SOURCE_CONDITION) for r in refs]
+    night = [paired.render_diagnostics(plans, r, "night") for r in refs]
+    out = {
+        "day_no_direct_sun_fraction": round(rz.no_direct_sun_fraction(
+            [d.aux["sun_lux"] for d in day], [paired.resized_mask(d.depth, d.aux["sun_lux"]) for d in day]), 4),
+        "night_low_snr_fraction_renderer_linear": round(rz.fraction_below(
+            [n.aux["snr"] for n in night], [n.depth > 0 for n in night]), 4),
+    }
+    if "day-rain" in paired.dataset_conditions(plans, refs[0].dataset):
+        rain = [paired.render_diagnostics(plans, r, "day-rain") for r in refs]
+        out["rain_reflection_dominated_fraction"] = round(rz.reflection_dominated_fraction(
+            [w.aux["reflection_share"] for w in rain],
+            [w.aux["road"] & paired.resized_mask(w.depth, w.aux["road"]) for w in rain]), 4)
+    return out
+
+
+def _evenly(items: list, count: int) -> list:
+    return [items[i] for i in np.unique(np.linspace(0, len(items) - 1, min(count, len(items))).round().astype(int))]
+
+
+def _depth_figures(depths: list[np.ndarray], clusters: list, test: list[np.ndarray], cap_m: float,
+                   rcfg: RealismConfig, unit: str) -> dict:
+    prior, scored = rz.prior_abs_rel(depths, clusters, rcfg.prior_cell_px, cap_m)
+    return {
+        "p90_depth_cv_test_dense_gt": round(rz.p90_depth_cv(test), 4),
+        "test_depth_frames": len(test),
+        f"prior_abs_rel_{int(cap_m)}m_dense_gt": None if prior is None else round(prior, 4),
+        "prior": {"frames": len(depths), "frames_scored": scored, "clusters": len(set(clusters)),
+                  "cluster": unit, "cell_px": rcfg.prior_cell_px},
+    }
+
+
+def robotcar_depth_figures(root: Path, plans: Plans, rcfg: RealismConfig) -> dict:
+    """Depth spread of the day run's test chunk; the leave-one-stretch-out prior over the whole day run."""
+    run = plans.robotcar.runs[paired.robotcar_check_frames(plans, 1)[0].index]
+    folder = root / "robotcar" / run.name / "synthetic_gt"
+    poses = _read_poses_csv(folder / "poses.csv")
+    ts = [int(t) for t in run.frame_us]
+    stretch = rz.stretch_clusters(np.array([poses[t][:3, 3] for t in ts]), rcfg.prior_stretch_m)
+    picked = _evenly(list(range(len(ts))), rcfg.depth_frames)
+    depths = [decode_depth_png(folder / "depth" / f"{ts[i]}.png") for i in picked]
+    test_idx = [i for i in range(len(ts)) if run.frame_chunk[i] == run.frame_chunk.max()]
+    test = [decode_depth_png(folder / "depth" / f"{ts[i]}.png") for i in _evenly(test_idx, rcfg.depth_frames)]
+    return _depth_figures(depths, [int(stretch[i]) for i in picked], test, rcfg.prior_cap_m["robotcar"], rcfg,
+                          f"stretch of {rcfg.prior_stretch_m:g} m of the day run")
+
+
+def nuscenes_depth_figures(root: Path, plans: Plans, rcfg: RealismConfig) -> dict:
+    """Depth spread of the day-clear val keyframes; the leave-one-scene-out prior over the keyframes of one
+    scene per street (scenes of one street would see the same geometry)."""
+    ns = root / "nuscenes"
+    tables = {n: json.loads((ns / nf.DEFAULT_VERSION / f"{n}.json").read_text()) for n in ("sample_data", "sample",
+                                                                                           "scene")}
+    scene_of_sample = {r["token"]: r["scene_token"] for r in tables["sample"]}
+    name_of_scene = {r["token"]: r["name"] for r in tables["scene"]}
+    keyframes: dict[str, list[str]] = {}
+    for r in sorted(tables["sample_data"], key=lambda r: r["timestamp"]):
+        if r["filename"].startswith("samples/CAM_FRONT"):
+            keyframes.setdefault(name_of_scene[scene_of_sample[r["sample_token"]]], []).append(r["token"])
+    scenes = plans.nuscenes.scenes
+    streets = [scenes[i].spec.name for i in paired.street_scenes(plans)]
+    items = [(s, tok) for s in streets for tok in keyframes.get(s, [])]
+    items = _evenly(items, rcfg.depth_frames)
+    depths = [decode_depth_png(ns / nf.depth_filename(tok)) for _, tok in items]
+    val = [e.spec.name for e in scenes if e.spec.split == "val" and e.spec.condition == SOURCE_CONDITION]
+    test_items = _evenly([tok for s in val for tok in keyframes.get(s, [])], rcfg.depth_frames)
+    test = [decode_depth_png(ns / nf.depth_filename(tok)) for tok in test_items]
+    return _depth_figures(depths, [s for s, _ in items], test, rcfg.prior_cap_m["nuscenes"], rcfg,
+                          "scene (one per street)")
+
+
+def realism_checks(root: Path, cfg: SynthConfig, profile: str, seed: int, rcfg: RealismConfig) -> dict:
+    """The ``realism`` block of the metrics (module docstring)."""
+    plans = make_plans(cfg, profile, seed)
+    twin = paired.noise_twin(plans)
+    refs = {"robotcar": paired.robotcar_check_frames(plans, rcfg.check_frames),
+            "nuscenes": paired.nuscenes_check_frames(plans, rcfg.check_frames)}
+    depth = {"robotcar": robotcar_depth_figures, "nuscenes": nuscenes_depth_figures}
+    out = {ds: appearance_figures(plans, twin, refs[ds]) | depth[ds](root, plans, rcfg) for ds in refs}
+    return out | {"definitions": "pipeline/synthetic/realism.py"}
+
+
+def run_checks(root: Path, pairs: int = 6, rcfg: RealismConfig | None = None) -> dict:
     """All figures for a tree written by ``promptmono synth`` (its own params are read from the tree)."""
     summary = json.loads((root / SUMMARY_FILE).read_text())
     cfg = build(SynthConfig, summary["params"], "synth")
@@ -166,4 +282,5 @@ def run_checks(root: Path, pairs: int = 6) -> dict:
             k: devkit[k]
             for k in ("median_rel_error", "p90_rel_error", "n_points", "n_samples", "structure_ok", "verify_setup")
         },
+        "realism": realism_checks(root, cfg, summary["profile"], summary["seed"], rcfg or RealismConfig()),
     }

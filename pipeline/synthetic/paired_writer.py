@@ -1,0 +1,97 @@
+"""Paired renders processed exactly as the extraction processes raw frames, written for the translation score.
+
+A translator sees a paired render (:mod:`.paired`) as it sees a real input:
+
+* RobotCar: the raw GBRG mosaic the writer would store -> :func:`pipeline.data.robotcar.extract.process_mosaic`
+  (demosaic, LUT undistortion from the tree's camera model, the setting's crop and resize) -> the
+  extractor's PNG;
+* nuScenes: the 8-bit image -> the writer's JPEG (:func:`nuscenes_format.encode_jpeg`) -> decoded ->
+  :func:`pipeline.data.nuscenes.extract.encode_image` (resize, JPEG quality 95) -> the extractor's JPEG.
+
+Layout: :mod:`pipeline.data.paired_renders`.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import partial
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from pipeline.config import CropSetting
+from pipeline.data import paired_renders
+from pipeline.data.nuscenes import extract as ns_extract
+from pipeline.data.robotcar import extract as rc_extract
+from pipeline.data.robotcar import raw as rc_raw
+from pipeline.data.robotcar.intrinsics import UNDISTORTED_HEIGHT, UNDISTORTED_WIDTH
+from pipeline.synthetic import nuscenes_format as nf
+from pipeline.synthetic import robotcar_writer
+from pipeline.synthetic.generate import Plans
+from pipeline.synthetic.paired import FrameRef, Rendered, dataset_conditions, render
+from pipeline.utils.atomic import atomic_directory, atomic_write_text
+
+IMAGE_EXT = {"robotcar": ".png", "nuscenes": ns_extract.IMAGE_EXT}
+
+
+# --------------------------------------------------------------------------------------------------
+
+
+def robotcar_crop_maps(raw_root: Path, setting: CropSetting) -> rc_extract.CropMaps:
+    """The extraction's crop maps from a RobotCar raw tree's camera model and LUT."""
+    model = rc_raw.read_camera_model(raw_root / rc_extract.MODELS_DIR)
+    map_x, map_y = rc_raw.read_distortion_lut(model.lut_path, UNDISTORTED_WIDTH, UNDISTORTED_HEIGHT)
+    return rc_extract.crop_maps(map_x, map_y, setting, exact=rc_extract.EXACT_RESAMPLING)
+
+
+def robotcar_processed(rendered: Rendered, maps: rc_extract.CropMaps) -> bytes:
+    """The extractor's PNG of a rendered RobotCar frame."""
+    return rc_extract.encode_png(rc_extract.process_mosaic(rendered.mosaic, maps))
+
+
+def nuscenes_processed(rendered: Rendered, size: tuple[int, int]) -> bytes:
+    """The extractor's JPEG of a rendered CAM_FRONT frame (through the writer's JPEG)."""
+    jpeg = nf.encode_jpeg(np.round(np.clip(rendered.rgb, 0, 1) * 255).astype(np.uint8))
+    bgr = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    return ns_extract.encode_image(bgr, size)
+
+
+def write_dataset(folder: Path, plans: Plans, frames: list[FrameRef], process: Callable[[Rendered], bytes],
+                  record: dict) -> dict:
+    """Render ``frames`` under each of their dataset's conditions, ``process`` them, write them and
+    ``paired.json`` (``record`` + conditions and frame names) into ``folder``; returns the record."""
+    dataset = frames[0].dataset
+    conditions = dataset_conditions(plans, dataset)
+    distortion = robotcar_writer.distortion_maps(plans.robotcar.profile) if dataset == "robotcar" else None
+    for ref in frames:
+        for condition in conditions:
+            path = paired_renders.image_path(folder, condition, ref.name, IMAGE_EXT[dataset])
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(process(render(plans, ref, condition, distortion)))
+    record = record | {"dataset": dataset, "conditions": conditions, "frames": [ref.name for ref in frames],
+                       "image_ext": IMAGE_EXT[dataset]}
+    atomic_write_text(folder / paired_renders.RECORD_FILE, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    return record
+
+
+def write_paired(plans: Plans, refs: dict[str, list[FrameRef]], raw_root: Path, robotcar_setting: CropSetting,
+                 nuscenes_size: tuple[int, int], out: Path, source: dict) -> dict:
+    """Every ``refs[dataset]`` frame under each of the dataset's conditions, processed as extracted, in the
+    layout of :mod:`pipeline.data.paired_renders` (``out`` replaced atomically); returns frames and conditions
+    per dataset. ``raw_root`` is the synthetic tree (``<raw_root>/<dataset>``: the raw root of the frames)."""
+    summary = {}
+    with atomic_directory(out) as tmp:
+        for dataset, frames in refs.items():
+            if dataset == "robotcar":
+                maps = robotcar_crop_maps(raw_root / dataset, robotcar_setting)
+                process = partial(robotcar_processed, maps=maps)
+                processing = f"extraction crop {list(robotcar_setting.crop)} -> {list(robotcar_setting.size)}"
+            else:
+                process = partial(nuscenes_processed, size=nuscenes_size)
+                processing = f"extraction resize to {list(nuscenes_size)}"
+            base = {"raw_root": str(raw_root / dataset), "processing": processing, "source": source}
+            rec = write_dataset(tmp / dataset, plans, frames, process, base)
+            summary[dataset] = {"frames": len(frames), "conditions": rec["conditions"]}
+    return summary
