@@ -222,11 +222,15 @@ def test_bad_overrides_are_refused_with_one_line_naming_the_key(chunk):
 #: every command that reads params.yaml, with the arguments it needs before it loads them
 COMMANDS = (
     ["synth", "--out", "{tmp}/raw"],
+    ["synth-check", "--root", "{tmp}/raw", "--out", "{tmp}/sc.json"],
+    ["synth-paired", "--root", "{tmp}/raw", "--out", "{tmp}/pp"],
     ["extract", "robotcar", "--out", "{tmp}/rc"],
     ["extract", "nuscenes", "--out", "{tmp}/ns"],
     ["gan", "train", "--dataset", "robotcar", "--target", "night", "--frames", "{tmp}/f", "--out", "{tmp}/g"],
     ["gan", "translate", "--dataset", "robotcar", "--target", "night", "--frames", "{tmp}/f",
      "--checkpoint", "{tmp}/g/generator.pt", "--out", "{tmp}/t"],
+    ["gan", "score", "--model", "{tmp}/g", "--paired", "{tmp}/pp", "--dataset", "robotcar", "--target", "night",
+     "--frames", "{tmp}/f"],
     ["pairs", "--dataset", "robotcar", "--frames", "{tmp}/f", "--translated", "{tmp}/t", "--out", "{tmp}/p"],
     ["summary"],
     ["train", "--dataset", "robotcar", "--frames", "{tmp}/f", "--pairs", "{tmp}/p", "--out", "{tmp}/m",

@@ -76,8 +76,10 @@ def robotcar_checks(root: Path, cfg: SynthConfig, profile: str, seed: int, pairs
     for run in plans.robotcar.runs:
         poses = _read_poses_csv(rc / run.name / "synthetic_gt" / "poses.csv")
         ts = run.frame_us
-        # Pairs spread over the run: in the test chunk and in the training chunks.
-        idx = np.unique(np.linspace(0, len(ts) - 2, pairs).astype(int))
+        # Pairs spread over the run (test stretches and training chunks), each of two frames of one stretch:
+        # the test chunk's stretches are separated by unrendered driving, so a pair never spans a gap.
+        same_stretch = np.flatnonzero(run.frame_stretch[:-1] == run.frame_stretch[1:])
+        idx = same_stretch[np.unique(np.linspace(0, len(same_stretch) - 1, pairs).astype(int))]
         rows = []
         for i in idx:
             t0, t1 = int(ts[i]), int(ts[i + 1])
