@@ -145,7 +145,7 @@ synth:
         motion_blur_taps: 6 # at most this many samples along the flow over the exposure
         glare_downsample: 4 # wide glare halos at 1/4 of the render resolution
         glossy_downsample: 2
-    bench:                  # the claims benchmark (issue 12; reports/bench_claims.md)
+    bench:                  # the claims benchmark (reports/bench_claims.md)
       render_scale: 0.3     # Use with extract.robotcar.test_stride=10: 170 test frames per condition
       robotcar:
         chunks: 6

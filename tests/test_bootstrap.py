@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.evaluation.bootstrap import mean_interval, paired_difference, percentile_interval, resampled_means
+from pipeline.evaluation.bootstrap import mean_interval, percentile_interval, resampled_means
 
 
 def test_constant_values_give_a_point_interval_and_one_value_is_its_own_interval():
@@ -41,30 +41,6 @@ def test_resampled_means_shape_and_columns():
     assert np.allclose(means[:, 1], 2 * means[:, 0])  # the same images are drawn for every column
     with pytest.raises(ValueError):
         resampled_means(np.zeros(0), 10, 0)
-
-
-def test_paired_difference_known_answers():
-    a = np.random.default_rng(3).uniform(0.1, 0.5, 60)
-    shifted = paired_difference(a, a + 0.02, 0.95, 1000, 0)
-    assert shifted.mean == pytest.approx(0.02) and shifted.interval.as_list() == pytest.approx([0.02, 0.02])
-    assert shifted.decided and shifted.images == 60
-    # half the images better by 0.05, half worse by 0.05: mean 0, undecided
-    signs = np.where(np.arange(60) % 2 == 0, 1.0, -1.0)
-    even = paired_difference(a, a + 0.05 * signs, 0.95, 1000, 0)
-    assert even.mean == pytest.approx(0.0, abs=1e-12) and not even.decided
-    assert even.interval.low < 0 < even.interval.high
-    with pytest.raises(ValueError):
-        paired_difference(a, a[:10], 0.95, 100, 0)
-
-
-def test_pairing_decides_a_small_consistent_gain_that_separate_intervals_cannot():
-    rng = np.random.default_rng(4)
-    a = rng.uniform(0.05, 0.6, 50)  # large between-image spread, shared by both models
-    b = a - 0.01 + rng.normal(0, 0.002, 50)  # b better on every image by ~0.01
-    ia, ib = mean_interval(a, 0.95, 2000, 0), mean_interval(b, 0.95, 2000, 0)
-    assert ia.low < ib.high  # the separate intervals overlap ...
-    d = paired_difference(a, b, 0.95, 2000, 0)
-    assert d.decided and d.interval.high < 0  # ... the paired one excludes 0
 
 
 def test_bad_arguments_are_refused():

@@ -8,9 +8,6 @@ this interval is optimistic: it treats every image as independent and leaves tra
 describes one run's figure; whether two configurations differ is decided by
 :mod:`pipeline.evaluation.verdict` (seeds x clusters of test images), never by these intervals.
 
-:func:`paired_difference` is the image-level interval of a mean per-image difference ``b - a`` on shared
-images (resampled indices shared); it is not a verdict.
-
 Every draw comes from ``numpy.random.default_rng(seed)``; callers derive the seed from a param and the
 name of what is resampled, so reruns give the same intervals.
 """
@@ -30,20 +27,6 @@ class Interval:
 
     def as_list(self) -> list[float]:
         return [self.low, self.high]
-
-
-@dataclass(frozen=True)
-class PairedDifference:
-    """Mean of ``b - a`` over the shared images, its image-level interval, and whether that interval excludes 0
-    (a description of one test set's spread, not a verdict: see the module docstring)."""
-
-    mean: float
-    interval: Interval
-    images: int
-
-    @property
-    def decided(self) -> bool:
-        return self.interval.low > 0 or self.interval.high < 0
 
 
 def _check(confidence: float, resamples: int) -> None:
@@ -75,19 +58,6 @@ def mean_interval(values: Sequence[float], confidence: float, resamples: int, se
     """Percentile-bootstrap interval of the mean of ``values`` (module docstring). One value: ``[v, v]``."""
     _check(confidence, resamples)
     return percentile_interval(resampled_means(np.asarray(values, dtype=np.float64), resamples, seed), confidence)
-
-
-def paired_difference(a: Sequence[float], b: Sequence[float], confidence: float, resamples: int,
-                      seed: int) -> PairedDifference:
-    """Mean and image-level paired-bootstrap interval of ``b - a`` for per-image values of two models on the same
-    images (``a[i]`` and ``b[i]`` are the same image)."""
-    _check(confidence, resamples)
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    if a.shape != b.shape or a.ndim != 1:
-        raise ValueError(f"paired values must be two 1-D arrays of one length, got {a.shape} and {b.shape}")
-    diff = b - a
-    interval = percentile_interval(resampled_means(diff, resamples, seed), confidence)
-    return PairedDifference(float(diff.mean()), interval, int(diff.size))
 
 
 def mean_intervals(
