@@ -42,6 +42,7 @@ stages:
       - pipeline/synthetic/checks.py
       - pipeline/synthetic/nuscenes_check.py
       - pipeline/synthetic/paired.py
+      - pipeline/data/stretches.py
       - pipeline/synthetic/realism.py
       - pipeline/geometry/__init__.py
       - pipeline/geometry/transforms.py
@@ -452,6 +453,7 @@ stages:
         - pipeline/evaluation/__init__.py
         - pipeline/evaluation/bootstrap.py
         - pipeline/evaluation/clusters.py
+        - pipeline/data/stretches.py
         - pipeline/evaluation/evaluate.py
         - pipeline/evaluation/inference.py
         - pipeline/evaluation/metrics.py

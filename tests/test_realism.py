@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline.data.stretches import stretch_indices
 from pipeline.synthetic import realism as rz
 
 
@@ -121,10 +122,14 @@ def test_prior_abs_rel_of_a_known_error():
     assert capped == pytest.approx((1 / 3 + 0.0) / 2)
 
 
-def test_stretch_clusters_cut_the_travelled_distance():
-    x = np.array([0, 30, 60, 90, 120, 150, 150, 210], float)
-    positions = np.stack([x, np.zeros_like(x), np.zeros_like(x)], 1)
-    assert rz.stretch_clusters(positions, 100).tolist() == [0, 0, 0, 0, 1, 1, 1, 2]
+def test_the_realism_prior_cuts_stretches_as_the_evaluation_does():
+    """The stretch cut restarts the travelled distance at each stretch's first frame, unlike
+    floor(cumulative / stretch_m) (which would give 0, 0, 0, 0, 1, 1, 1, 2, 2): 0-90 m is one stretch,
+    120-210 m the next, 240 m a third."""
+    x = np.array([0, 30, 60, 90, 120, 150, 150, 210, 240], float)
+    positions = list(np.stack([x, np.zeros_like(x), np.zeros_like(x)], 1))
+    timestamps = [i * 100_000 for i in range(len(x))]
+    assert stretch_indices(timestamps, positions, 100, fallback_frames=1) == [0, 0, 0, 0, 1, 1, 1, 1, 2]
 
 
 def test_reflection_dominated_fraction_counts_road_pixels_above_the_share():

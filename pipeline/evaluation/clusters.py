@@ -10,30 +10,28 @@ module is the one definition of a cluster (:func:`frame_clusters`); a label is u
   in timestamp order, are cut into stretches of travelled distance: a stretch starts at a frame and
   takes the following frames while the distance travelled from its first frame (the sum of the
   steps between consecutive frames' ``T_world_cam`` positions) stays below ``stretch_m``. A new
-  stretch also starts after a time step longer than :data:`STRETCH_GAP_S` (frames missing between
+  stretch also starts after a time step longer than ``STRETCH_GAP_S`` (frames missing between
   them, e.g. a chunk that was not extracted, so their step no longer measures the route driven), and
   where the frames switch between having a pose and not having one. Frames without a pose (outside
   the pose source's span; ADDS's released test set, which has none) form stretches of
   ``fallback_frames`` consecutive frames instead.
 
-The stretch length is a travelled distance, so a stop (a car waiting at a junction) keeps its frames
+The cut itself lives in ``pipeline/data/stretches.py``, shared with the synthetic world's realism
+figures. The stretch length is a travelled distance, so a stop (a car waiting at a junction) keeps its frames
 in one stretch, however long it lasts.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 import pandas as pd
 
 from pipeline.data.manifest import read_frames
+from pipeline.data.stretches import STRETCH_GAP_S, stretch_indices  # noqa: F401  (re-exported)
 from pipeline.evaluation.testset import FRAMES_FILE
-
-#: a time step between consecutive test frames of a run longer than this starts a new stretch (seconds)
-STRETCH_GAP_S = 60.0
-US_PER_S = 1e6
 
 
 def cluster_unit(dataset: str, stretch_m: float, fallback_frames: int) -> str:
@@ -54,32 +52,6 @@ def _position(pose) -> Optional[np.ndarray]:
     if pose is None or (np.isscalar(pose) and pd.isna(pose)):
         return None
     return np.asarray(pose, dtype=np.float64).reshape(4, 4)[:3, 3]
-
-
-def stretch_indices(timestamps_us: Sequence[int], positions: Sequence[Optional[np.ndarray]], stretch_m: float,
-                    fallback_frames: int) -> list[int]:
-    """Stretch index (0, 1, ...) of each frame of one run, given in timestamp order (module docstring).
-
-    ``positions[i]`` is the camera centre of frame ``i`` in metres, or None where it has no pose."""
-    if stretch_m <= 0 or fallback_frames < 1:
-        raise ValueError(f"need stretch_m > 0 and fallback_frames >= 1, got {stretch_m}, {fallback_frames}")
-    if len(timestamps_us) != len(positions):
-        raise ValueError(f"need one position per timestamp, got {len(positions)} for {len(timestamps_us)}")
-    out: list[int] = []
-    index, travelled, members = -1, 0.0, 0
-    for i, (t, pos) in enumerate(zip(timestamps_us, positions)):
-        new = i == 0 or (pos is None) != (positions[i - 1] is None) or \
-            (t - timestamps_us[i - 1]) / US_PER_S > STRETCH_GAP_S
-        if not new and pos is not None:
-            travelled += float(np.linalg.norm(pos - positions[i - 1]))
-            new = travelled >= stretch_m
-        elif not new:
-            new = members >= fallback_frames
-        if new:
-            index, travelled, members = index + 1, 0.0, 0
-        members += 1
-        out.append(index)
-    return out
 
 
 def frame_clusters(frames: pd.DataFrame, stretch_m: float, fallback_frames: int) -> dict[str, str]:

@@ -26,6 +26,7 @@ import numpy as np
 from pipeline.config import SOURCE_CONDITION, RealismConfig, SynthConfig, build
 from pipeline.data.depth_png import decode_depth_png
 from pipeline.data.robotcar import raw as rc_raw
+from pipeline.data.stretches import stretch_indices
 from pipeline.geometry.camera import inverse_warp
 from pipeline.geometry.transforms import quat_wxyz_to_matrix, se3_inverse
 from pipeline.synthetic import nuscenes_format as nf
@@ -225,7 +226,8 @@ def robotcar_depth_figures(root: Path, plans: Plans, rcfg: RealismConfig) -> dic
     folder = root / "robotcar" / run.name / "synthetic_gt"
     poses = _read_poses_csv(folder / "poses.csv")
     ts = [int(t) for t in run.frame_us]
-    stretch = rz.stretch_clusters(np.array([poses[t][:3, 3] for t in ts]), rcfg.prior_stretch_m)
+    # the evaluation's own cut (pipeline/data/stretches.py); every synthetic frame has a pose
+    stretch = stretch_indices(ts, [poses[t][:3, 3] for t in ts], rcfg.prior_stretch_m, fallback_frames=1)
     picked = _evenly(list(range(len(ts))), rcfg.depth_frames)
     depths = [decode_depth_png(folder / "depth" / f"{ts[i]}.png") for i in picked]
     test_idx = [i for i in range(len(ts)) if run.frame_chunk[i] == run.frame_chunk.max()]

@@ -239,13 +239,6 @@ def p90_depth_cv(depths: Sequence[np.ndarray]) -> float:
     return float(p90.std() / p90.mean())
 
 
-def stretch_clusters(positions: np.ndarray, stretch_m: float) -> np.ndarray:
-    """Stretch index of each frame of one drive (positions ``(N, 3)`` in time order):
-    ``floor(distance travelled since the first frame / stretch_m)``."""
-    steps = np.linalg.norm(np.diff(np.asarray(positions, np.float64), axis=0), axis=1)
-    return (np.concatenate([[0.0], np.cumsum(steps)]) // stretch_m).astype(int)
-
-
 def median_scaled_abs_rel(pred: np.ndarray, gt: np.ndarray, cap_m: float) -> Optional[float]:
     """Mean ``|r p - g| / g`` over the GT pixels with ``PRIOR_MIN_DEPTH_M < g <= cap_m``, with the per-image
     ratio ``r = median(g) / median(p)`` over the same pixels (a prior has no scale of its own); None
