@@ -145,6 +145,15 @@ def test_no_direct_sun_fraction_counts_surface_pixels_only():
     assert rz.no_direct_sun_fraction([lux, lux], [surface, surface]) == pytest.approx(3 / 5)
 
 
+def test_cast_shadow_fraction_counts_only_sun_facing_pixels_in_shadow():
+    lux = np.array([[0.0, 0.0, 5.0], [0.0, 2.0, 0.0]])
+    facing = np.array([[True, False, True], [True, True, True]])
+    surface = np.array([[True, True, True], [True, True, False]])
+    # surface pixels: 5; unlit: (0,0) facing, (0,1) facing away, (1,0) facing -> 2 cast shadows
+    assert rz.cast_shadow_fraction([lux], [facing], [surface]) == pytest.approx(2 / 5)
+    assert rz.no_direct_sun_fraction([lux], [surface]) == pytest.approx(3 / 5)
+
+
 @pytest.fixture(scope="module")
 def tiny_plans():
     from pipeline.config import load_params

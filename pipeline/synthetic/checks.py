@@ -193,6 +193,9 @@ def decomposition_figures(plans: Plans, refs: list[paired.FrameRef]) -> dict:
     out = {
         "day_no_direct_sun_fraction": round(rz.no_direct_sun_fraction(
             [d.aux["sun_lux"] for d in day], [paired.resized_mask(d.depth, d.aux["sun_lux"]) for d in day]), 4),
+        "day_cast_shadow_fraction": round(rz.cast_shadow_fraction(
+            [d.aux["sun_lux"] for d in day], [d.aux["sun_facing"] for d in day],
+            [paired.resized_mask(d.depth, d.aux["sun_lux"]) for d in day]), 4),
         "night_low_snr_fraction_renderer_linear": round(rz.fraction_below(
             [n.aux["snr"] for n in night], [n.depth > 0 for n in night]), 4),
     }

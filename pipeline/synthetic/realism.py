@@ -13,9 +13,10 @@ ground truth: sky). Every figure names what it fits on which frames and what it 
 * :func:`low_snr_fraction`: the fraction of pixels with GT depth whose local signal is below the local
   noise, from two renders of one frame that differ only in the sensor-noise seed.
 * :func:`glare_frame_fraction`: the fraction of frames with at least one blob of saturated pixels.
-* :func:`reflection_dominated_fraction`, :func:`no_direct_sun_fraction`: from the renderer's own per-pixel
-  decomposition (``render_view(..., diagnostics=True)``): road pixels whose brightness is mostly the wet
-  road's reflection; surface pixels that get no direct sunlight.
+* :func:`reflection_dominated_fraction`, :func:`no_direct_sun_fraction`, :func:`cast_shadow_fraction`: from
+  the renderer's own per-pixel decomposition (``render_view(..., diagnostics=True)``): road pixels whose
+  brightness is mostly the wet road's reflection; surface pixels that get no direct sunlight; those of them
+  that face the sun (cast shadows only).
 * :func:`p90_depth_cv`: the spread of scene depth between frames.
 * :func:`prior_abs_rel`: how well a mean-depth prior of the other clusters (leave one cluster out,
   :mod:`pipeline.data.depth_prior`) predicts each frame's depth.
@@ -223,6 +224,17 @@ def no_direct_sun_fraction(sun_lux: Sequence[np.ndarray], surface: Sequence[np.n
     of opaque occluders plus surfaces facing away from the sun, pooled over frames. Foliage, which lets
     part of the sun through, does not count."""
     hits = sum(int((lx[m] <= 0).sum()) for lx, m in zip(sun_lux, surface))
+    total = sum(int(m.sum()) for m in surface)
+    return hits / total if total else float("nan")
+
+
+def cast_shadow_fraction(sun_lux: Sequence[np.ndarray], sun_facing: Sequence[np.ndarray],
+                         surface: Sequence[np.ndarray]) -> float:
+    """Fraction of the surface pixels (``surface[i]``, bool: GT depth > 0) in a cast sun shadow: the surface
+    faces the sun (``sun_facing[i]``: n . s > 0) yet gets no direct sunlight (``sun_lux[i]`` is 0, the shadow
+    ray hit an opaque occluder), pooled over frames. Surfaces facing away from the sun are not counted (they
+    are in :func:`no_direct_sun_fraction`)."""
+    hits = sum(int(((lx <= 0) & f)[m].sum()) for lx, f, m in zip(sun_lux, sun_facing, surface))
     total = sum(int(m.sum()) for m in surface)
     return hits / total if total else float("nan")
 

@@ -124,6 +124,7 @@ def shade(
         sun = L.sun_lux(scene, surf.point, surf.normal, shadows)
         if diag is not None:
             diag["sun_lux"] = sun @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+            diag["sun_facing"] = surf.normal @ L.SUN_DIRECTION.astype(np.float32) > 0
         lux = lux + sun
     if lighting.street_lamps:
         lux = lux + L.lamp_lux(
@@ -317,7 +318,8 @@ def render_view(
 
 def _diagnostics(diag: dict, img: np.ndarray, dn: np.ndarray, exposure, size) -> dict:
     """Per-pixel buffers for the realism figures.  At render resolution: ``road`` (asphalt ground), ``sun_lux``
-    (direct sun illuminance, 0 in shadow; day-clear), ``reflection_share`` (the reflection's share of a wet
+    (direct sun illuminance, 0 in shadow; day-clear), ``sun_facing`` (the surface faces the sun:
+    n . s > 0; day-clear), ``reflection_share`` (the reflection's share of a wet
     ground pixel's luminance; wet conditions).  At native resolution: ``snr`` (expected signal over noise of
     the pixel's luminance, in electrons: :func:`sensor.snr`), ``saturated`` (any channel at full well or the
     ADC maximum)."""
@@ -339,6 +341,7 @@ def _diagnostics(diag: dict, img: np.ndarray, dn: np.ndarray, exposure, size) ->
     }
     if "sun_lux" in diag:
         aux["sun_lux"] = as_map(diag["sun_lux"])
+        aux["sun_facing"] = as_map(diag["sun_facing"]) > 0
     if "reflection_share" in diag:
         aux["reflection_share"] = as_map(diag["reflection_share"])
     return aux
