@@ -2,7 +2,7 @@
 # Data flows one way: data/raw -> data/interim -> data/translated -> data/pairs -> models -> metrics/reports.
 stages:
   synth:
-    desc: Render the embedded synthetic world as real RobotCar and nuScenes raw trees (issue 2).
+    desc: Render the embedded synthetic world as real RobotCar and nuScenes raw trees.
     cmd: python -m stages synth --out data/raw/synthetic --timings metrics/synth_timing.json --preview
     deps:
       - pipeline/synthetic
@@ -94,7 +94,7 @@ stages:
   raw_index_robotcar:
     # A small fingerprint of the raw tree (content of timestamps, poses, camera models, test lists; names and
     # sizes of the image and LiDAR folders): extract_robotcar depends on it, not on the raw root, so DVC never
-    # hashes the images (issue 14). Runs on every repro (seconds); unchanged bytes leave the extraction cached.
+    # hashes the images. Runs on every repro (seconds); unchanged bytes leave the extraction cached.
     # A raw file rewritten in place with the same size is not seen: then `dvc repro --force extract_robotcar`.
     desc: Fingerprint of the RobotCar raw tree the extraction reads (pipeline/data/raw_index.py).
     cmd: python -m stages extract index robotcar --out data/interim/robotcar.index.json
@@ -114,7 +114,7 @@ stages:
       - data/interim/robotcar.index.json
 
   extract_robotcar:
-    desc: RobotCar stereo/left -> processed frames, train triplets, test GT from lms_front (issue 3).
+    desc: RobotCar stereo/left -> processed frames, train triplets, test GT from lms_front.
     cmd: python -m stages extract robotcar --out data/interim/robotcar --metrics metrics/extract/robotcar.json
     deps:
       - data/interim/robotcar.index.json
@@ -176,7 +176,7 @@ stages:
       - data/interim/nuscenes.index.json
 
   extract_nuscenes:
-    desc: nuScenes CAM_FRONT keyframes + neighbours, md4all subset, val LIDAR_TOP GT (issue 3).
+    desc: nuScenes CAM_FRONT keyframes + neighbours, md4all subset, val LIDAR_TOP GT.
     cmd: python -m stages extract nuscenes --out data/interim/nuscenes --metrics metrics/extract/nuscenes.json
     deps:
       - data/interim/nuscenes.index.json
@@ -213,7 +213,7 @@ stages:
     # never retrain it; to keep a trained GAN (real data, another setting), set translation.reuse.<key>.
     foreach: ${translation.targets}
     do:
-      desc: CycleGAN day-clear -> ${item.target} on ${item.dataset} (issue 4, paper Eq. 3).
+      desc: CycleGAN day-clear -> ${item.target} on ${item.dataset} (paper Eq. 4).
       cmd: python -m stages gan train --dataset ${item.dataset} --target ${item.target} --frames data/interim/${item.dataset} --out models/cyclegan/${key} --metrics metrics/gan/${key}.json
       deps:
         - data/interim/${item.dataset}/frames.parquet
@@ -251,7 +251,7 @@ stages:
     # Every day-clear train frame a sample needs (targets + neighbours), same relative paths as the frames.
     foreach: ${translation.targets}
     do:
-      desc: Translate ${item.dataset} day-clear training frames to ${item.target} with G_A (issue 4).
+      desc: Translate ${item.dataset} day-clear training frames to ${item.target} with G_A.
       cmd: python -m stages gan translate --dataset ${item.dataset} --target ${item.target} --checkpoint models/cyclegan/${key}/latest_net_G_A.pth --frames data/interim/${item.dataset} --out data/translated/${item.dataset}/${item.target} --metrics metrics/translate/${key}.json
       deps:
         - models/cyclegan/${key}
@@ -359,7 +359,7 @@ stages:
   pairs:
     foreach: [robotcar, nuscenes]
     do:
-      desc: Easy/hard pair manifest of ${item} (day images + their translations) for the depth trainer (issue 4).
+      desc: Easy/hard pair manifest of ${item} (day images + their translations) for the depth trainer.
       cmd: python -m stages pairs --dataset ${item} --frames data/interim/${item} --translated data/translated/${item} --out data/pairs/${item}.parquet --metrics metrics/pairs/${item}.json
       deps:
         - data/interim/${item}/frames.parquet
@@ -384,13 +384,86 @@ stages:
         - metrics/pairs/${item}.json:
             cache: false
 
+  pretrain:
+    # The shared encoder a training row starts from with model.init: pretrained, instead of ImageNet weights
+    # (docs/pretraining.md): Monodepth2 on the day-clear samples alone (baseline decoder, no L_sd, the rows' pose
+    # source), pretrain.steps_factor x a row's budget. It reads the frames, not the pairs: no translation is needed.
+    # Its params are the rows' minus the Table 3/4 switches (gcpa, prompt, cgpb, sd_*, train.data, train.seed), so
+    # every row of a dataset shares it. With model.init: scratch (the default) it writes only a record (seconds).
+    foreach: [robotcar, nuscenes]
+    do:
+      desc: Pretrain the ${item} depth encoder (Monodepth2, day images only) that model.init=pretrained rows start from.
+      cmd: python -m stages pretrain --dataset ${item} --frames data/interim/${item} --out models/pretrained/${item} --checkpoints models/checkpoints/pretrain-${item} --metrics metrics/pretrain/${item}.json
+      deps:
+        - data/interim/${item}/frames.parquet
+        - data/interim/${item}/images
+        - pipeline/train
+        - pipeline/models/resnet.py
+        - pipeline/models/encoder.py
+        - pipeline/models/depth_decoder.py
+        - pipeline/models/pose.py
+        - pipeline/models/depth_net.py
+        - pipeline/models/checkpoint.py
+        - pipeline/geometry/warp.py
+        - pipeline/geometry/pose_errors.py
+        - pipeline/losses
+        - pipeline/data/pairs.py
+        - pipeline/data/samples.py
+        - pipeline/data/manifest.py
+        - pipeline/data/images.py
+        - pipeline/data/errors.py
+        - pipeline/utils/atomic.py
+        - pipeline/utils/hashing.py
+        - pipeline/utils/device.py
+        - pipeline/utils/colour.py
+        - pipeline/config/schema.py
+        - pipeline/config/loader.py
+        - pipeline/config/model.py
+        - pipeline/config/loss.py
+        - pipeline/config/train.py
+        - pipeline/config/pairs.py
+        - pipeline/config/pretrain.py
+        - stages/pretrain.py
+      params:
+        - model.init
+        - model.encoder_layers
+        - model.pretrained
+        - model.upsample
+        - model.scales
+        - model.min_depth
+        - model.max_depth
+        - model.init_depth_m
+        - pose
+        - loss.photometric_weight
+        - loss.smoothness_weight
+        - loss.velocity_weight
+        - loss.velocity_start_step
+        - loss.velocity_ramp_steps
+        - loss.ssim_alpha
+        - loss.automask
+        - loss.min_reprojection
+        - train.profile
+        - train.profiles.${train.profile}
+        - train.augment
+        - train.amp
+        - train.cpu_bf16
+        - train.deterministic
+        - pretrain
+      outs:
+        - models/pretrained/${item}
+      # --checkpoints is scratch space as in train: a killed pretraining run resumes from it
+      metrics:
+        - metrics/pretrain/${item}.json:
+            cache: false
+
   train:
     foreach: [robotcar, nuscenes]
     do:
-      desc: PromptMono training of ${item} (siamese easy/hard pass, L_p + L_sd + smoothness [+ velocity]; issue 5).
-      cmd: python -m stages train --dataset ${item} --frames data/interim/${item} --pairs data/pairs/${item}.parquet --out models/promptmono/${item} --checkpoints models/checkpoints/promptmono-${item} --metrics metrics/train/${item}.json
+      desc: PromptMono training of ${item} (siamese easy/hard pass, L_p + L_sd + smoothness [+ velocity]).
+      cmd: python -m stages train --dataset ${item} --frames data/interim/${item} --pairs data/pairs/${item}.parquet --init models/pretrained/${item} --out models/promptmono/${item} --checkpoints models/checkpoints/promptmono-${item} --metrics metrics/train/${item}.json
       deps:
         - data/pairs/${item}.parquet
+        - models/pretrained/${item}
         - data/interim/${item}/frames.parquet
         - data/interim/${item}/images
         - data/translated/${item}
@@ -507,33 +580,252 @@ stages:
             cache: false
         - reports/${item}_per_image.csv:
             cache: false
+        - reports/${item}_abs_rel_by_distance.csv:   # drawn by the top-level plot eval/by_distance
+            cache: false
       metrics:
         - metrics/${item}.json:
             cache: false
       plots:
-        - reports/${item}_abs_rel_by_distance.csv:
-            cache: false
-            x: bin_centre
-            y: abs_rel
-            template: scatter
-            x_label: GT depth bin centre (m)
-            y_label: abs_rel
         - reports/${item}_qualitative.png   # a 1-2 MB figure: cached by DVC, not committed to git
 
+# `dvc plots show` / `dvc plots diff` (docs/plots.md): grouped charts in the page plots/page.html, which carries
+# Vega inline and renders offline (.dvc/config plots.html_template). Templates (.dvc/plots/): runs = the series of
+# a plot overlaid, one panel per run; runs_grid = one row per series; by_condition / by_distance = evaluation CSVs.
 plots:
+  # Depth training (dvclive of the train stages): the loss terms by scale, then the diagnostics
+  - train/total:
+      title: Depth training - total loss L (Eq. 14, mean over the scales)
+      template: runs
+      x: step
+      x_label: training step
+      y_label: L
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/total.tsv: total
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/total.tsv: total
+  - train/photometric:
+      title: Photometric loss L_p by scale (0 = full resolution)
+      template: runs
+      x: step
+      x_label: training step
+      y_label: L_p
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/photometric/0.tsv: '0'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/photometric/1.tsv: '1'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/photometric/2.tsv: '2'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/photometric/3.tsv: '3'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/photometric/0.tsv: '0'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/photometric/1.tsv: '1'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/photometric/2.tsv: '2'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/photometric/3.tsv: '3'
+  - train/distillation:
+      title: Self-distillation loss L_sd by scale (translated samples; before its weight)
+      template: runs
+      x: step
+      x_label: training step
+      y_label: L_sd
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/distillation/0.tsv: '0'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/distillation/1.tsv: '1'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/distillation/2.tsv: '2'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/distillation/3.tsv: '3'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/distillation/0.tsv: '0'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/distillation/1.tsv: '1'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/distillation/2.tsv: '2'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/distillation/3.tsv: '3'
+  - train/smoothness:
+      title: Edge-aware smoothness by scale (before its weight lambda / 2^s)
+      template: runs
+      x: step
+      x_label: training step
+      y_label: smoothness
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/smoothness/0.tsv: '0'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/smoothness/1.tsv: '1'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/smoothness/2.tsv: '2'
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/smoothness/3.tsv: '3'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/smoothness/0.tsv: '0'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/smoothness/1.tsv: '1'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/smoothness/2.tsv: '2'
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/smoothness/3.tsv: '3'
+  - train/velocity:
+      title: Weak velocity supervision (learned pose with loss.velocity_weight > 0)
+      template: runs
+      x: step
+      x_label: training step
+      y_label: metres
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/velocity.tsv: velocity
+        models/promptmono/robotcar/dvclive/plots/metrics/loss/translation_m.tsv: translation_m
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/velocity.tsv: velocity
+        models/promptmono/nuscenes/dvclive/plots/metrics/loss/translation_m.tsv: translation_m
+  - train/pose:
+      title: Learned pose against the dataset poses (pose.source learned)
+      template: runs_grid
+      x: step
+      x_label: training step
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/pose/rotation_error_deg.tsv: rotation_error_deg
+        models/promptmono/robotcar/dvclive/plots/metrics/pose/translation_error_m.tsv: translation_error_m
+        models/promptmono/robotcar/dvclive/plots/metrics/pose/translation_error_pct.tsv: translation_error_pct
+        models/promptmono/robotcar/dvclive/plots/metrics/pose/translation_ratio.tsv: translation_ratio
+        models/promptmono/robotcar/dvclive/plots/metrics/pose/translation_cosine.tsv: translation_cosine
+        models/promptmono/nuscenes/dvclive/plots/metrics/pose/rotation_error_deg.tsv: rotation_error_deg
+        models/promptmono/nuscenes/dvclive/plots/metrics/pose/translation_error_m.tsv: translation_error_m
+        models/promptmono/nuscenes/dvclive/plots/metrics/pose/translation_error_pct.tsv: translation_error_pct
+        models/promptmono/nuscenes/dvclive/plots/metrics/pose/translation_ratio.tsv: translation_ratio
+        models/promptmono/nuscenes/dvclive/plots/metrics/pose/translation_cosine.tsv: translation_cosine
+  - train/depth:
+      title: Depth head at scale 0 - median depth (m), saturated sigmoid shares, auto-mask share
+      template: runs_grid
+      x: step
+      x_label: training step
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/depth/median.tsv: median
+        models/promptmono/robotcar/dvclive/plots/metrics/depth/saturated_near.tsv: saturated_near
+        models/promptmono/robotcar/dvclive/plots/metrics/depth/saturated_far.tsv: saturated_far
+        models/promptmono/robotcar/dvclive/plots/metrics/automask/reprojection_fraction.tsv: reprojection_fraction
+        models/promptmono/nuscenes/dvclive/plots/metrics/depth/median.tsv: median
+        models/promptmono/nuscenes/dvclive/plots/metrics/depth/saturated_near.tsv: saturated_near
+        models/promptmono/nuscenes/dvclive/plots/metrics/depth/saturated_far.tsv: saturated_far
+        models/promptmono/nuscenes/dvclive/plots/metrics/automask/reprojection_fraction.tsv: reprojection_fraction
+  - train/prompt_selection:
+      title: GCPA prompt selection (hard pass of the logged step)
+      template: runs_grid
+      x: step
+      x_label: training step
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/entropy.tsv: entropy
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/entropy_max.tsv: entropy_max
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/top_weight.tsv: top_weight
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/logit_range.tsv: logit_range
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/cosine_range.tsv: cosine_range
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/scale.tsv: scale
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/scale_min.tsv: scale_min
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/scale_max.tsv: scale_max
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/entropy.tsv: entropy
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/entropy_max.tsv: entropy_max
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/top_weight.tsv: top_weight
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/logit_range.tsv: logit_range
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/cosine_range.tsv: cosine_range
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/scale.tsv: scale
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/scale_min.tsv: scale_min
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/scale_max.tsv: scale_max
+  - train/prompt_path:
+      title: GCPA prompt path against the feature it is added to
+      template: runs_grid
+      x: step
+      x_label: training step
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/weights_std.tsv: weights_std
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/path_std_to_path_abs.tsv: path_std_to_path_abs
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/path_std_to_feature_std.tsv: path_std_to_feature_std
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/path_abs.tsv: path_abs
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/feature_abs.tsv: feature_abs
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/path_std.tsv: path_std
+        models/promptmono/robotcar/dvclive/plots/metrics/prompt/feature_std.tsv: feature_std
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/weights_std.tsv: weights_std
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/path_std_to_path_abs.tsv: path_std_to_path_abs
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/path_std_to_feature_std.tsv: path_std_to_feature_std
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/path_abs.tsv: path_abs
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/feature_abs.tsv: feature_abs
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/path_std.tsv: path_std
+        models/promptmono/nuscenes/dvclive/plots/metrics/prompt/feature_std.tsv: feature_std
+  - learning_rate:
+      title: Learning rate
+      template: runs
+      x: step
+      x_label: step (depth training) or epoch (CycleGAN)
+      y_label: learning rate
+      y:
+        models/promptmono/robotcar/dvclive/plots/metrics/lr.tsv: lr
+        models/promptmono/nuscenes/dvclive/plots/metrics/lr.tsv: lr
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/lr.tsv: lr
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/lr.tsv: lr
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/lr.tsv: lr
+  # Translation (dvclive of the gan_train stages, one point per epoch)
+  - gan/adversarial:
+      title: CycleGAN adversarial losses (least squares)
+      template: runs
+      x: step
+      x_label: epoch
+      y_label: GAN loss
+      y:
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/G_A.tsv: G_A
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/G_B.tsv: G_B
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/D_A.tsv: D_A
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/D_B.tsv: D_B
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/G_A.tsv: G_A
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/G_B.tsv: G_B
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/D_A.tsv: D_A
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/D_B.tsv: D_B
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/G_A.tsv: G_A
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/G_B.tsv: G_B
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/D_A.tsv: D_A
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/D_B.tsv: D_B
+  - gan/cycle:
+      title: CycleGAN cycle and identity L1 (weighted) and the generators' total G
+      template: runs
+      x: step
+      x_label: epoch
+      y_label: loss
+      y:
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/cycle_A.tsv: cycle_A
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/cycle_B.tsv: cycle_B
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/idt_A.tsv: idt_A
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/idt_B.tsv: idt_B
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/loss/G.tsv: G
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/cycle_A.tsv: cycle_A
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/cycle_B.tsv: cycle_B
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/idt_A.tsv: idt_A
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/idt_B.tsv: idt_B
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/loss/G.tsv: G
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/cycle_A.tsv: cycle_A
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/cycle_B.tsv: cycle_B
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/idt_A.tsv: idt_A
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/idt_B.tsv: idt_B
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/loss/G.tsv: G
+  - gan/heldout:
+      title: CycleGAN held-out day translated against held-out target images (0 = same statistics)
+      template: runs_grid
+      x: step
+      x_label: epoch
+      y:
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/heldout/hist_w1.tsv: hist_w1
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/heldout/luma_gap.tsv: luma_gap
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/heldout/saturation_gap.tsv: saturation_gap
+        models/cyclegan/robotcar-night/dvclive/plots/metrics/heldout/contrast_gap.tsv: contrast_gap
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/heldout/hist_w1.tsv: hist_w1
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/heldout/luma_gap.tsv: luma_gap
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/heldout/saturation_gap.tsv: saturation_gap
+        models/cyclegan/nuscenes-night/dvclive/plots/metrics/heldout/contrast_gap.tsv: contrast_gap
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/heldout/hist_w1.tsv: hist_w1
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/heldout/luma_gap.tsv: luma_gap
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/heldout/saturation_gap.tsv: saturation_gap
+        models/cyclegan/nuscenes-rain/dvclive/plots/metrics/heldout/contrast_gap.tsv: contrast_gap
+  # Evaluation (the evaluate stages' CSVs)
+  - eval/by_condition:
+      title: Depth metrics by test condition (bars - mean over the test images as in metrics/<dataset>.json; ticks - each image)
+      template: by_condition
+      x: condition
+      x_label: test condition
+      y_label: mean over the test images
+      y:
+        reports/robotcar_per_image.csv: [abs_rel, rmse, a1]
+        reports/nuscenes_per_image.csv: [abs_rel, rmse, a1]
+  - eval/by_distance:
+      title: abs_rel by ground-truth distance (point size - GT pixels in the bin)
+      template: by_distance
+      x: bin_centre
+      x_label: GT depth, bin centre (m)
+      y_label: abs_rel of the bin's pixels
+      y:
+        reports/robotcar_abs_rel_by_distance.csv: abs_rel
+        reports/nuscenes_abs_rel_by_distance.csv: abs_rel
+  # Images: the synthetic world's preview, CycleGAN sample grids (held-out day | translated | cycled) per epoch,
+  # depth previews (hard input above its disparity) per step; the evaluate stages add their qualitative figures
   - data/raw/synthetic/preview.png
   - models/cyclegan/robotcar-night/dvclive/plots/images
   - models/cyclegan/nuscenes-night/dvclive/plots/images
   - models/cyclegan/nuscenes-rain/dvclive/plots/images
-  - models/cyclegan/robotcar-night/dvclive/plots/metrics:
-      x: step
-  - models/cyclegan/nuscenes-night/dvclive/plots/metrics:
-      x: step
-  - models/cyclegan/nuscenes-rain/dvclive/plots/metrics:
-      x: step
-  - models/promptmono/robotcar/dvclive/plots/metrics:
-      x: step
-  - models/promptmono/nuscenes/dvclive/plots/metrics:
-      x: step
   - models/promptmono/robotcar/dvclive/plots/images
   - models/promptmono/nuscenes/dvclive/plots/images

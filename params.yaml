@@ -2,7 +2,7 @@
 # errors). Override with `promptmono <stage> --set key=value` or `dvc exp run -S key=value`.
 
 synth:
-  # The embedded synthetic driving world (issue 2). Same seed -> byte-identical raw trees.
+  # The embedded synthetic driving world. Same seed -> byte-identical raw trees.
   seed: 0
   profile: default          # which entry of `profiles` `dvc repro` renders
   workers: 2                # processes; outputs do not depend on it
@@ -101,7 +101,7 @@ synth:
       pedestrians_per_km: 30.0
       cyclists_per_km: 5.0
   drive:
-    speed_mps: [5.0, 15.0]  # urban driving (issue 2)
+    speed_mps: [5.0, 15.0]  # urban driving
     speed_period_s: 9.0
     lane_centre_m: 1.75     # inner lane centre, on the dataset's side (RobotCar/Singapore left, Boston right)
     lane_wobble_m: 0.25
@@ -168,7 +168,7 @@ synth:
         glossy_downsample: 2
 
 extract:
-  # Raw dataset trees -> frame manifests (issue 3). Roots default to the synthetic world; point them
+  # Raw dataset trees -> frame manifests. Roots default to the synthetic world; point them
   # at the real unpacked datasets (or pass --root) to extract real data.
   robotcar:
     root: data/raw/synthetic/robotcar
@@ -207,8 +207,8 @@ extract:
     skip_corrupt: false               # true: drop frames whose blobs are missing/corrupt (listed in summary.json)
 
 translation:
-  # CycleGAN day-clear -> night / rain (issue 4; paper §3.2.1 Eq. 3). Defaults of every profile are the
-  # original CycleGAN's (models.md §4: junyanz/pytorch-CycleGAN-and-pix2pix options and networks.py).
+  # CycleGAN day-clear -> night / rain (paper §3.2.1, Eq. 4). Defaults of every profile are the
+  # original CycleGAN's (docs/reference/model.md §4: junyanz/pytorch-CycleGAN-and-pix2pix options and networks.py).
   source: train                       # train: train a GAN per target | precomputed: copy images from precomputed_dir
   precomputed_dir: data/external/translated   # <dir>/<dataset>/<target>/<manifest image path> (source=precomputed)
   reuse:                              # key -> a trained GAN folder (a copy of models/cyclegan/<key>) that gan_train@key
@@ -264,7 +264,7 @@ translation:
       sample_every: 4                 # 3 sample grids instead of 12 (0.5 s each)
 
 pairs:
-  # Easy/hard pair manifests (issue 4; paper §3.2.1): each sample's hard view is drawn from these views
+  # Easy/hard pair manifests (paper §3.2.1): each sample's hard view is drawn from these views
   # (relative weights, normalised) so conditions are uniformly distributed in a minibatch (paper §4.2).
   seed: 0                             # seed of the per-minibatch hard-view draw (recorded in the manifest)
   robotcar:                           # views: identity | night | rain (a translation must exist for each)
@@ -273,16 +273,18 @@ pairs:
     hard_views: {identity: 1.0, night: 1.0, rain: 1.0}   # nuScenes: day, day->night, day->rain, a third each
 
 model:
-  # The depth network (issue 5; paper §3.3). Table 3/4 ablations: gcpa false (baseline decoder),
+  # The depth network (paper §3.3). Table 3/4 ablations: gcpa false (baseline decoder),
   # cgpb false (GCPA without CGPB), prompt pgm_pim (PromptIR's PGM+PIM at the same place).
   encoder_layers: 18                  # 18 | 50 (paper Tables 1-2 backbones)
   pretrained: null                    # torchvision ImageNet file (resnet18-f37072fd.pth); null = random init (no
                                       # download here: the demo trains from scratch)
   monodepth2_weights: null            # a Monodepth2 weights folder (encoder.pth, depth.pth[, pose*.pth]) to start from
+  init: scratch                       # scratch: the encoder starts from `pretrained` (null: random) | pretrained:
+                                      # from the dataset's shared encoder (stage pretrain, section `pretrain`)
   gcpa: true                          # one prompt module at the deepest decoder level (Eq. 15)
   prompt: gcpa                        # gcpa | pgm_pim
   cgpb: true                          # content-gated perception block (Eq. 11)
-  num_prompts: 5                      # N (models.md §5: 1.10 M parameters at C=256 for N=5)
+  num_prompts: 5                      # N (docs/reference/model.md §5: 1.10 M parameters at C=256 for N=5)
   prompt_size: [8, 16]                # stored prompt H, W (1/32 of 256x512), resized to any feature size
   heads: 8                            # k of Eq. 12
   ffn_expansion: 2.66                 # GDFN width (Restormer)
@@ -298,7 +300,7 @@ model:
 pose:
   source: gt                          # learned (the paper: Monodepth2 pose net) | gt (the dataset's VO/INS/ego
                                       # poses). The CPU demo uses gt: in its 60 steps a learned pose net (even
-                                      # with velocity supervision) leaves depth at the flat baseline (issue 5 note)
+                                      # with velocity supervision) leaves depth at the flat baseline
   encoder_layers: 18
   pretrained: null
   output_scale: 0.01                  # Monodepth2 (rotation; translation too unless translation_scale is set)
@@ -320,7 +322,7 @@ loss:
   sd_mean_normalised: false           # true: each branch's 1/D over its own image mean first (a scale-free L_sd;
                                       # alone it does not stop the learned-pose collapse: bench_selfsup.md R8)
   sd_teacher: self                    # easy-branch net: self (the paper: the depth net, no grad) | ema (mean
-  sd_teacher_decay: 0.99              # teacher: a moving average of it; stable with learned poses, issue 11)
+  sd_teacher_decay: 0.99              # teacher: a moving average of it; stable with learned poses)
   sd_easy_batchnorm: batch            # BatchNorm in the easy pass: batch (its own batch statistics, running statistics
                                       # untouched) | update (a plain train-mode pass: running statistics drift to day)
 
@@ -333,7 +335,9 @@ train:
   amp: true                           # CUDA: bf16 autocast + channels_last
   cpu_bf16: false
   deterministic: true
-  threads: null
+  threads: auto                       # CPU threads: auto = the cores other processes leave free (re-checked every
+                                      # 30 s: a busy process beside the run takes one) | a count | null (one per core).
+                                      # Float rounding depends on the count: runs with equal counts are bit-identical
   image_cache_mb: 1024                # decoded images kept in memory per data process (0 = off); results unchanged
   augment:                            # Monodepth2 (same draw for all frames of a sample)
     colour_probability: 0.5
@@ -375,6 +379,14 @@ train:
       checkpoint_every: 20
       log_every: 5
       preview_every: 30
+
+pretrain:
+  # The shared in-domain encoder, a stand-in for ImageNet weights (docs/pretraining.md). With model.init: pretrained
+  # every training row of a dataset starts its encoder from one Monodepth2 run (baseline decoder, no L_sd, day-clear
+  # images only; the rows' pose.source, losses and size; it starts from model.pretrained) and a fresh decoder.
+  # Off by default: on the demo profile it adds 4x the demo's training time (make demo <= 7 min).
+  steps_factor: 4                     # its budget: this many times a row's train.profiles.<profile> (epochs x 4)
+  seed: 0                             # its init and data order (not train.seed: a row's seeds share one encoder)
 
 eval:
   # Depth evaluation on the extracted test frames (paper Tables 1-2; pipeline/evaluation/protocols.py

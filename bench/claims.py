@@ -405,7 +405,8 @@ def cost_claim(sections: dict, cfg) -> list[str]:
     without = added - breakdown.get("prompts", 0) - breakdown.get("cgpb", 0)
     lines = [f"- GCPA costs ~0.8 M parameters: **does not hold as built** ({added / 1e6:.3f} M added to the depth net "
              f"at N={cfg.model.num_prompts}, C=256; {without / 1e6:.3f} M without the CGPB and the prompt tensor, "
-             "which is most likely what the paper counted: models.md §5). Exact counts, no interval needed."]
+             "which is most likely what the paper counted: docs/reference/model.md §5). Exact counts, no interval "
+             "needed."]
     ratios = []
     for ds, sec in sections.items():
         rows = sec.get("rows", {})

@@ -3,10 +3,10 @@
 On the same N frames of a RobotCar root, single process, ms per frame:
 
 (a) ``sdk_style``: a straightforward re-implementation of the RobotCar SDK's per-frame path
-    (formats.md A4/A5: bilinear demosaic, then ``scipy.ndimage.map_coordinates(order=1)`` per channel over
-    the whole 1280x960 LUT), written here in numpy (no SDK / colour-demosaicing code), followed by the same
+    (docs/reference/raw_formats.md §A4/A5: bilinear demosaic, then ``scipy.ndimage.map_coordinates(order=1)`` per
+    channel over the whole 1280x960 LUT), written here in numpy (no SDK / colour-demosaicing code), followed by the same
     crop / INTER_AREA resize / PNG encode as ours;
-(b) ``ours``: :func:`pipeline.data.robotcar.extract.process_frame`'s steps (OpenCV demosaic, one remap of
+(b) ``ours``: :func:`pipeline.data.robotcar.image_processing.process_frame`'s steps (OpenCV demosaic, one remap of
     the LUT composed with the crop, resize, fast PNG), and ``ours_exact`` (full-crop remap then resize);
 (c) ``bare``: PNG decode of the raw frame + encode of a 512x256 RGB image (the frame's processed output,
     same encoder settings): the I/O floor any extractor pays.
@@ -37,6 +37,8 @@ sys.path.insert(0, str(REPO))
 
 from pipeline.config import RobotCarExtractConfig  # noqa: E402
 from pipeline.data.robotcar import extract as ex  # noqa: E402
+from pipeline.data.robotcar import image_processing as improc  # noqa: E402
+from pipeline.data.robotcar.inputs import load_camera  # noqa: E402
 
 DEFAULT_ROOT = REPO / "data" / "raw" / "synthetic" / "robotcar"
 DEFAULT_OUT = REPO / "bench" / "results" / "extract_throughput.json"
@@ -46,6 +48,12 @@ GREEN_KERNEL = np.array([[0, 1, 0], [1, 4, 1], [0, 1, 0]], dtype=np.float32) / 4
 RED_BLUE_KERNEL = np.array([[1, 2, 1], [2, 4, 2], [1, 2, 1]], dtype=np.float32) / 4
 GOAL_VS_SDK = 20.0
 GOAL_VS_BARE = 1.5
+
+
+def _repo_relative(path: Path) -> str:
+    """``path`` relative to the repository when it lies inside it (results name no machine's paths)."""
+    resolved = path.resolve()
+    return str(resolved.relative_to(REPO)) if resolved.is_relative_to(REPO) else str(path)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -66,7 +74,8 @@ def _conv3x3(plane: np.ndarray, kernel: np.ndarray) -> np.ndarray:
 
 
 def bilinear_demosaic_gbrg(mosaic: np.ndarray) -> np.ndarray:
-    """GBRG mosaic (row 0: G B, row 1: R G; formats.md A4) -> float32 RGB by bilinear interpolation."""
+    """GBRG mosaic (row 0: G B, row 1: R G; docs/reference/raw_formats.md §A4) -> float32 RGB by bilinear
+    interpolation."""
     x = mosaic.astype(np.float32)
     r, g, b = (np.zeros_like(x) for _ in range(3))
     g[0::2, 0::2] = x[0::2, 0::2]
@@ -84,7 +93,7 @@ def sdk_style_frame(data: np.ndarray, lut_xy: tuple[np.ndarray, np.ndarray], set
     und = np.clip(np.round(und), 0, 255).astype(np.uint8)
     x0, y0, w, h = setting.crop
     small = cv2.resize(und[y0 : y0 + h, x0 : x0 + w], setting.size, interpolation=cv2.INTER_AREA)
-    return ex.encode_png(small[..., ::-1])
+    return improc.encode_png(small[..., ::-1])
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -92,14 +101,14 @@ def sdk_style_frame(data: np.ndarray, lut_xy: tuple[np.ndarray, np.ndarray], set
 # ---------------------------------------------------------------------------------------------------------
 
 
-def ours_frame(data: np.ndarray, maps: ex.CropMaps) -> bytes:
+def ours_frame(data: np.ndarray, maps: improc.CropMaps) -> bytes:
     mosaic = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-    return ex.encode_png(ex.process_mosaic(mosaic, maps))
+    return improc.encode_png(improc.process_mosaic(mosaic, maps))
 
 
 def bare_frame(data: np.ndarray, encoded_like: np.ndarray) -> bytes:
     cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-    return ex.encode_png(encoded_like)
+    return improc.encode_png(encoded_like)
 
 
 def time_per_frame(fn, items: list, repeats: int) -> float:
@@ -133,13 +142,13 @@ def main(argv: list[str] | None = None) -> dict:
     cv2.setNumThreads(1)
     cfg = RobotCarExtractConfig()
     setting = ex.select_setting(cfg, args.setting)
-    camera = ex.load_camera(args.root)
+    camera = load_camera(args.root)
     run = sorted(cfg.runs)[0]
     pngs = sorted((args.root / run / "stereo" / "left").glob("*.png"))[: args.frames]
     datas = [np.fromfile(p, dtype=np.uint8) for p in pngs]
-    maps = ex.crop_maps(camera.map_x, camera.map_y, setting)
-    maps_exact = ex.crop_maps(camera.map_x, camera.map_y, setting, exact=True)
-    processed = [ex.process_mosaic(cv2.imdecode(d, cv2.IMREAD_UNCHANGED), maps) for d in datas]
+    maps = improc.crop_maps(camera.map_x, camera.map_y, setting)
+    maps_exact = improc.crop_maps(camera.map_x, camera.map_y, setting, exact=True)
+    processed = [improc.process_mosaic(cv2.imdecode(d, cv2.IMREAD_UNCHANGED), maps) for d in datas]
     load_before = os.getloadavg()
 
     sdk_items = datas[: args.sdk_frames]
@@ -166,7 +175,7 @@ def main(argv: list[str] | None = None) -> dict:
             "frames_per_s": summary["frames_per_second"],
         }
     result = {
-        "root": str(args.root),
+        "root": _repo_relative(args.root),
         "setting": args.setting,
         "frames_timed": len(datas),
         "sdk_frames_timed": len(sdk_items),

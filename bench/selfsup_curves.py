@@ -1,4 +1,4 @@
-"""Plot the learned-pose diagnostics of training runs (issue 11) from their dvclive folders.
+"""Plot the learned-pose diagnostics of training runs from their dvclive folders.
 
     .venv/bin/python bench/selfsup_curves.py --out reports/bench_selfsup_curves.png LABEL=RUN_OUT_DIR ...
 

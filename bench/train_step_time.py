@@ -3,7 +3,7 @@
 One full PromptMono training step (siamese pass, 4-scale photometric loss with warping, L_sd,
 smoothness, backward, Adam) on random images with a fixed pose, CPU, in one process. For each size
 (192x96 and 512x256 by default) and each decoder the step is run ``--warmup`` times, then timed
-``--repeats`` times; the median is reported with the ratio to the baseline (issue 5 goal: GCPA <= 1.10x).
+``--repeats`` times; the median is reported with the ratio to the baseline (goal: GCPA <= 1.10x).
 
     .venv/bin/python bench/train_step_time.py [--batch 8] [--threads 2] [--repeats 5] [--out FILE]
 """

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Tables 1 and 3 on the bench world, read from their intervals (issue 12; reports/bench_claims.md).
+# Tables 1 and 3 on the bench world, read from their intervals (reports/bench_claims.md).
 # Queues ten DVC experiments and runs them one at a time; the first renders the bench world (~20 min on
 # 2 cores) and every later one restores it and the GANs from the run cache. Then bench/claims.py writes
 # reports/bench_claims.md and reports/bench_claims.json from the experiments' commits.

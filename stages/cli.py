@@ -19,12 +19,16 @@ from stages import (
     gan_translate_test,
     pairs,
     predict,
+    pretrain,
+    preview,
+    readme,
     report,
     show,
     summary,
     synth,
     train,
 )
+from stages.help_markup import PlaceholderSafeGroup
 
 app = typer.Typer(
     name="promptmono",
@@ -34,6 +38,7 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_show_locals=False,
     rich_markup_mode="markdown",
+    cls=PlaceholderSafeGroup,
 )
 app.command("synth")(synth.synth)
 app.command("synth-check")(synth.synth_check)
@@ -41,7 +46,7 @@ app.command("synth-paired")(synth.synth_paired)
 app.command("show-metrics")(show.show_metrics)
 app.add_typer(extract.app, name="extract")
 gan = typer.Typer(
-    help="CycleGAN translation of day-clear training images into night / rain (paper Eq. 3), and of test images "
+    help="CycleGAN translation of day-clear training images into night / rain (paper Eq. 4), and of test images "
     "back to day (Table 1, Monodepth2 + CycleGAN).", no_args_is_help=True
 )
 gan.command("train")(gan_train.train)
@@ -51,11 +56,14 @@ gan.command("score")(gan_score.score)
 app.add_typer(gan, name="gan")
 app.command("pairs")(pairs.pairs)
 app.command("summary")(summary.summary)
+app.command("pretrain")(pretrain.pretrain)
 app.command("train")(train.train)
 app.command("evaluate")(evaluate.evaluate)
 app.command("report")(report.report)
 app.command("predict")(predict.predict)
 app.command("export")(export.export)
+app.command("readme")(readme.readme)
+app.command("preview")(preview.preview)
 
 
 #: errors of a full disk or an exhausted quota (their message is the same one line whichever stage hit them)

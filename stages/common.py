@@ -64,6 +64,17 @@ def write_metrics(path: Optional[Path], summary: dict) -> None:
         atomic_write_text(path, json.dumps(summary, indent=2, sort_keys=True) + "\n")
 
 
+def stage_defaults_or_fail(stage: str, dataset: str, given: dict, required: tuple[str, ...]) -> dict:
+    """``given`` (option -> value) with the options left out taken from dvc.yaml's stage ``stage@dataset``
+    (stages/stage_defaults.py), or a one-line error naming the required options still missing."""
+    from stages.stage_defaults import StageDefaultsError, with_stage_defaults
+
+    try:
+        return with_stage_defaults(stage, dataset, given, required)
+    except StageDefaultsError as e:
+        fail(str(e))
+
+
 def read_frames_or_fail(frames: Path):
     """``(frames.parquet table, metadata)`` of a frame folder, or a one-line error."""
     from pipeline.data.manifest import ManifestError, read_frames

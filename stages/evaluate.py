@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from stages.common import AutoDeviceOption, ParamsOption, SetOption, fail, load, write_metrics
+from stages.common import AutoDeviceOption, ParamsOption, SetOption, fail, load, stage_defaults_or_fail, write_metrics
 
 
 def metrics_document(result) -> dict:
@@ -30,20 +30,27 @@ def metrics_document(result) -> dict:
 
 def evaluate(
     dataset: Annotated[str, typer.Option(help="robotcar | nuscenes (selects eval.protocols / eval.caps_m).")],
-    frames: Annotated[Path, typer.Option(help="Frame folder of `promptmono extract` (frames.parquet, images/, gt/).")],
+    frames: Annotated[
+        Optional[Path], typer.Option(help="Frame folder of `promptmono extract` (frames.parquet, images/, gt/).")
+    ] = None,
     model: Annotated[
-        Path, typer.Option(help="model.pt of `promptmono train`, or a Monodepth2 folder (encoder.pth, depth.pth).")
-    ],
+        Optional[Path], typer.Option(help="model.pt of `promptmono train` (or its folder), or a Monodepth2 folder "
+                                          "(encoder.pth, depth.pth).")
+    ] = None,
     metrics_out: Annotated[
-        Path, typer.Option("--metrics", help="Metrics JSON to write (metrics/DATASET.json; DVC metrics).")
-    ],
-    report: Annotated[Path, typer.Option(help="Markdown report (reports/DATASET.md): paper-style tables.")],
+        Optional[Path], typer.Option("--metrics", help="Metrics JSON to write (metrics/DATASET.json; DVC metrics).")
+    ] = None,
+    report: Annotated[
+        Optional[Path], typer.Option(help="Markdown report (reports/DATASET.md): paper-style tables.")
+    ] = None,
     qualitative: Annotated[
-        Path, typer.Option(help="Qualitative PNG: input | prediction | GT rows (reports/DATASET_qualitative.png).")
-    ],
+        Optional[Path],
+        typer.Option(help="Qualitative PNG: input | prediction | GT rows (reports/DATASET_qualitative.png)."),
+    ] = None,
     bins_csv: Annotated[
-        Path, typer.Option(help="Per-distance abs_rel CSV for a DVC plot (reports/DATASET_abs_rel_by_distance.csv).")
-    ],
+        Optional[Path],
+        typer.Option(help="Per-distance abs_rel CSV for a DVC plot (reports/DATASET_abs_rel_by_distance.csv)."),
+    ] = None,
     per_image: Annotated[Optional[Path], typer.Option(help="Also write per-image metrics here (CSV).")] = None,
     test_time_translations: Annotated[
         Optional[Path],
@@ -68,7 +75,10 @@ def evaluate(
     like the paper's tables with the published numbers beside ours, a qualitative figure and a
     per-distance abs_rel CSV. With `eval.test_time_translation: true` the night (and rain) test images are
     replaced by their day translations from --test-time-translations first: paper Table 1's
-    "Monodepth2 + CycleGAN" row when the model was trained on day images only (`train.data: day`)."""
+    "Monodepth2 + CycleGAN" row when the model was trained on day images only (`train.data: day`).
+
+    In the repository root, the path options left out are those dvc.yaml's stage evaluate@DATASET passes
+    (--per-image only when given): `promptmono evaluate --dataset robotcar` runs that stage's command."""
     from pipeline.config import ConfigError
     from pipeline.data.errors import DataError
     from pipeline.data.manifest import ManifestError
@@ -78,14 +88,19 @@ def evaluate(
     from pipeline.models.checkpoint import CheckpointError
     from pipeline.utils.device import DeviceError
 
+    paths = stage_defaults_or_fail(
+        "evaluate", dataset,
+        {"--frames": frames, "--model": model, "--metrics": metrics_out, "--report": report,
+         "--qualitative": qualitative, "--bins-csv": bins_csv, "--test-time-translations": test_time_translations},
+        required=("--frames", "--model", "--metrics", "--report", "--qualitative", "--bins-csv"))
+    frames, model, metrics_out, report, qualitative, bins_csv, test_time_translations = paths.values()
     cfg = load(params, set_).eval
     try:
         result = run_evaluation(model, frames, dataset, cfg, device=device, progress=True, log=typer.echo,
                                 test_time_dir=test_time_translations)
     except (ConfigError, DataError, ManifestError, ProtocolError, CheckpointError, DeviceError) as e:
         fail(str(e))
-    n_frames = sum(result.metrics[c]["counts"]["frames"] for c in result.conditions)
-    label = data_label or f"{frames}: {n_frames} test frames"
+    label = data_label or str(frames)  # the report gives each condition's own test-frame count
     write_report(result, dataset, result.model, report, qualitative, bins_csv, data_label=label)
     if per_image is not None:
         write_per_image(result, per_image)

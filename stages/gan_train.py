@@ -1,4 +1,4 @@
-"""`promptmono gan train`: one CycleGAN day-clear -> night / rain (paper §3.2.1, Eq. 3).
+"""`promptmono gan train`: one CycleGAN day-clear -> night / rain (paper §3.2.1, Eq. 4).
 
 Kept apart from `gan_translate.py` so that DVC retrains a GAN only when its own code changes.
 """

@@ -1,4 +1,4 @@
-"""`promptmono gan translate`: apply a day -> target generator to a frame manifest or a folder (Eq. 3)."""
+"""`promptmono gan translate`: apply a day -> target generator to a frame manifest or a folder (Eq. 4)."""
 
 from __future__ import annotations
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
-from stages.common import AutoDeviceOption, fail
+from stages.common import AutoDeviceOption, fail, stage_defaults_or_fail
 
 
 def predict(
@@ -17,8 +17,13 @@ def predict(
                                         ".mov .mkv).", show_default=False)
     ],
     checkpoint: Annotated[
-        Path, typer.Option(help="model.pt of `promptmono train`, or a Monodepth2 folder (encoder.pth, depth.pth).")
-    ],
+        Optional[Path], typer.Option(help="model.pt of `promptmono train` (or its folder), or a Monodepth2 folder "
+                                          "(encoder.pth, depth.pth).")
+    ] = None,
+    dataset: Annotated[
+        Optional[str], typer.Option(help="In the repository root, without --checkpoint: the model dvc.yaml's stage "
+                                         "evaluate@DATASET scores (robotcar | nuscenes).")
+    ] = None,
     out: Annotated[Path, typer.Option(help="Output folder for `<name>_depth.png` (and `.npy`).")] = Path("predictions"),
     npy: Annotated[
         str, typer.Option(help="Also save float32 depth as `<name>_depth.npy`: none | relative | metric (metric: "
@@ -40,6 +45,11 @@ def predict(
     self-supervised model is scale-ambiguous, so scale it (e.g. median ratio to ground truth) before
     reading metres. `--npy metric` writes the same, but refuses a model whose scale is not metric.
     Inputs that would write the same output name are refused."""
+    if checkpoint is None:
+        if dataset is None:
+            fail("missing option --checkpoint (or, in the repository root, --dataset: the model of dvc.yaml's "
+                 "stage evaluate@DATASET)")
+        checkpoint = stage_defaults_or_fail("evaluate", dataset, {"--model": None}, required=("--model",))["--model"]
     from pipeline.config import ConfigError
     from pipeline.data.errors import DataError
     from pipeline.evaluation.inference import load_depth_model

@@ -1,8 +1,8 @@
-"""ADDS's released test sets read directly, and the mapping route's unmapped names (issue 14, item 1).
+"""ADDS's released test sets read directly, and the mapping route's unmapped names.
 
-The released layout (datasets.md §1.3-1.4) is written here from the tiny world: ``day_val_451/<index>.png``
-(the extraction's own M-crop test images, so the two routes can be compared frame by frame) and
-``day_val_451_gt/<index>.png`` (16-bit PNG, metres x 256, 1280x960).
+The released layout (docs/reference/datasets.md §1.3-1.4) is written here from the tiny world:
+``day_val_451/<index>.png`` (the extraction's own M-crop test images, so the two routes can be compared frame by frame)
+and ``day_val_451_gt/<index>.png`` (16-bit PNG, metres x 256, 1280x960).
 """
 
 from __future__ import annotations

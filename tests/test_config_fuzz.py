@@ -1,4 +1,4 @@
-"""Bad params are refused at load time with one line naming the key (issue 13 item 1).
+"""Bad params are refused at load time with one line naming the key.
 
 Every number of every section carries a range in its type hint (checked below, so a new field without one
 fails); a seeded fuzz draws a few hundred bad overrides of the repository's params.yaml from the schema

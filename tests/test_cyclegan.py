@@ -1,6 +1,6 @@
-"""CycleGAN networks, checkpoints, schedule, image pool, training and translation (issue 4).
+"""CycleGAN networks, checkpoints, schedule, image pool, training and translation.
 
-Layouts and counts: shared/reference/models.md §4 and shared/reference/keys/cyclegan_*.json.
+Layouts and counts: docs/reference/model.md §4 and tests/fixtures/keys/cyclegan_*.json.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from pipeline.translation.train import STATE_FILE, checkpoint_name, epoch_indice
 from pipeline.translation.translate import translate_batch, translate_folder
 from tests.conftest import PARAMS
 
-# Official state-dict layouts (key names and shapes; copies of shared/reference/keys/cyclegan_*.json).
+# Official state-dict layouts (key names and shapes; copies of tests/fixtures/keys/cyclegan_*.json).
 KEYS = Path(__file__).resolve().parent / "fixtures" / "keys"
 G9_PARAMS, G6_PARAMS, D_PARAMS = 11_378_179, 7_837_699, 2_764_737
 #: a profile small enough for a test: ~0.01 M parameters, 32x32 crops
@@ -74,7 +74,7 @@ def test_discriminator_matches_the_official_layout_and_count():
     net = NLayerDiscriminator(64, 3)
     assert count_parameters(net) == D_PARAMS
     assert [(k, list(v.shape)) for k, v in net.state_dict().items()] == _layout("cyclegan_patchgan_D_basic")
-    assert net(torch.zeros(1, 3, 256, 512)).shape == (1, 1, 30, 62)  # 70x70 patches (models.md §4)
+    assert net(torch.zeros(1, 3, 256, 512)).shape == (1, 1, 30, 62)  # 70x70 patches (docs/reference/model.md §4)
 
 
 def test_generator_keeps_the_input_size():
@@ -306,13 +306,9 @@ def test_tensor_round_trip_is_exact():
 
 
 @pytest.fixture(scope="module")
-def tiny_frames(tiny_tree, tmp_path_factory) -> Path:
-    from pipeline.config import NuScenesExtractConfig
-    from pipeline.data.nuscenes.extract import run_extract
-
-    out = tmp_path_factory.mktemp("gan") / "interim-nuscenes"
-    run_extract(NuScenesExtractConfig(), tiny_tree / "nuscenes", out, workers=1, progress=False)
-    return out
+def tiny_frames(tiny_nuscenes) -> Path:
+    """The session's tiny nuScenes extraction (default config; read-only)."""
+    return tiny_nuscenes["frames"]
 
 
 @pytest.mark.parametrize("command", [["gan", "train"], ["gan", "translate"], ["pairs"], ["gan"]])

@@ -1,4 +1,4 @@
-"""The documented real-data DVC routes, run by DVC on the tiny world (issue 14, items 2 and 3).
+"""The documented real-data DVC routes, run by DVC on the tiny world.
 
 In a scratch copy of this checkout (bench/faults.py's: a fresh git + DVC repository, tiny world, micro
 profiles): the extraction depends on the raw-tree index, not on the tree (a touched raw file does not rerun it,

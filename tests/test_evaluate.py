@@ -12,7 +12,7 @@ import torch
 import typer
 from typer.testing import CliRunner
 
-from pipeline.config import ModelConfig, RobotCarExtractConfig, to_dict
+from pipeline.config import ModelConfig, to_dict
 from pipeline.config.evaluation import EvalConfig
 from pipeline.data.depth_prior import leave_one_cluster_out
 from pipeline.evaluation import clusters as evaluation_clusters
@@ -33,12 +33,9 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def frames(tiny_tree, tmp_path_factory) -> Path:
-    from pipeline.data.robotcar.extract import run_extract
-
-    out = tmp_path_factory.mktemp("eval") / "robotcar"
-    run_extract(RobotCarExtractConfig(), tiny_tree / "robotcar", "M", out, workers=1, progress=False)
-    return out
+def frames(tiny_robotcar) -> Path:
+    """The session's tiny RobotCar extraction (default config; read-only)."""
+    return tiny_robotcar["frames"]
 
 
 @pytest.fixture(scope="module")
@@ -410,7 +407,7 @@ def test_test_time_translation_refuses_missing_stale_or_unavailable_translations
 
 
 # --------------------------------------------------------------------------------------------------
-# Known answers through the stage (issue 15, item 2)
+# Known answers through the stage
 # --------------------------------------------------------------------------------------------------
 
 

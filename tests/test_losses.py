@@ -205,19 +205,29 @@ def test_velocity_loss_hand_computed_and_ignores_missing_targets():
     assert none == 0 and none.requires_grad
 
 
-def test_ssim_local_mean_is_the_reflection_padded_3x3_average():
-    """The shifted-slice sums equal Monodepth2's AvgPool2d(3, 1)(ReflectionPad2d(1)(x)), and a hand case."""
+def test_ssim_local_mean_is_the_reflection_padded_3x3_average_and_its_backward_the_adjoint():
+    """The 3-tap sums equal Monodepth2's AvgPool2d(3, 1)(ReflectionPad2d(1)(x)), a hand case, and the written-out
+    backward equals autograd's gradient of that reference (and passes gradcheck in float64)."""
     import torch.nn.functional as F
 
-    from pipeline.losses.photometric import _local_mean
+    from pipeline.losses.ssim import box_mean
 
-    x = torch.rand(2, 3, 7, 11, generator=torch.Generator().manual_seed(0))
+    x = torch.rand(2, 3, 7, 11, generator=torch.Generator().manual_seed(0), requires_grad=True)
     reference = F.avg_pool2d(F.pad(x, (1, 1, 1, 1), mode="reflect"), 3, stride=1)
-    assert torch.allclose(_local_mean(x), reference, atol=1e-6)
+    assert torch.allclose(box_mean(x), reference, atol=1e-6)
     ramp = torch.arange(9.0).reshape(1, 1, 3, 3)  # rows 0 1 2 / 3 4 5 / 6 7 8
     # corner (0, 0): reflection gives the window rows (4 3 4 / 1 0 1 / 4 3 4) -> mean 24 / 9
-    assert float(_local_mean(ramp)[0, 0, 0, 0]) == pytest.approx(24.0 / 9.0)
-    assert float(_local_mean(ramp)[0, 0, 1, 1]) == pytest.approx(4.0)
+    assert float(box_mean(ramp)[0, 0, 0, 0]) == pytest.approx(24.0 / 9.0)
+    assert float(box_mean(ramp)[0, 0, 1, 1]) == pytest.approx(4.0)
+    weights = torch.rand(2, 3, 7, 11, generator=torch.Generator().manual_seed(1))
+    (expected,) = torch.autograd.grad((reference * weights).sum(), x)
+    (got,) = torch.autograd.grad((box_mean(x) * weights).sum(), x)
+    assert torch.allclose(got, expected, atol=1e-6)
+    small = torch.rand(2, 5, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(2), requires_grad=True)
+    assert torch.autograd.gradcheck(box_mean, (small,))
+    assert box_mean(torch.rand(2, 3, 1, 2, 5)).shape == (2, 3, 1, 2, 5)  # any leading dimensions
+    with pytest.raises(ValueError):
+        box_mean(torch.rand(1, 1, 1, 5))  # no reflected window on a single row
 
 
 def test_mean_normalised_self_distillation_ignores_a_global_scale():

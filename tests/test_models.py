@@ -1,5 +1,5 @@
-"""Depth / pose networks: Monodepth2 key layout and parameter counts (models.md), GCPA and PGM+PIM behaviour,
-initialisation, and the safe checkpoint loaders."""
+"""Depth / pose networks: Monodepth2 key layout and parameter counts (docs/reference/model.md), GCPA and PGM+PIM
+behaviour, initialisation, and the safe checkpoint loaders."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def _image(b: int = 1, seed: int = 0) -> torch.Tensor:
 
 
 # --------------------------------------------------------------------------------------------------
-# Key layout and parameter counts (models.md §1, §5)
+# Key layout and parameter counts (docs/reference/model.md §1, §5)
 # --------------------------------------------------------------------------------------------------
 
 

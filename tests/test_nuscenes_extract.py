@@ -150,9 +150,9 @@ def raw(tiny_tree) -> Path:
 
 
 @pytest.fixture(scope="module")
-def extracted(raw, tmp_path_factory):
-    out = tmp_path_factory.mktemp("ns_extract") / "a"
-    summary = ex.run_extract(CFG, raw, out, workers=2, progress=False)
+def extracted(tiny_nuscenes):
+    """The session's extraction of the tiny tree (default config, 2 workers; read-only)."""
+    out, summary = tiny_nuscenes["frames"], tiny_nuscenes["summary"]
     df, meta = read_frames(out / ex.MANIFEST_FILE)
     return out, df, meta, summary
 

@@ -1,4 +1,4 @@
-"""Pair manifests (`promptmono pairs`), the sample definition and the per-minibatch hard-view draw (issue 4)."""
+"""Pair manifests (`promptmono pairs`), the sample definition and the per-minibatch hard-view draw."""
 
 from __future__ import annotations
 
@@ -30,13 +30,9 @@ def _translate_by_copy(frames: Path, df: pd.DataFrame, translated: Path, dataset
 
 
 @pytest.fixture(scope="module")
-def nuscenes(tiny_tree, tmp_path_factory):
-    from pipeline.config import NuScenesExtractConfig
-    from pipeline.data.nuscenes.extract import run_extract
-
+def nuscenes(tiny_nuscenes, tmp_path_factory):
     root = tmp_path_factory.mktemp("pairs")
-    frames = root / "interim" / "nuscenes"
-    run_extract(NuScenesExtractConfig(), tiny_tree / "nuscenes", frames, workers=1, progress=False)
+    frames = tiny_nuscenes["frames"]  # the session's extraction (read-only)
     df, meta = read_frames(frames / "frames.parquet")
     translated = root / "translated" / "nuscenes"
     _translate_by_copy(frames, df, translated, "nuscenes", ("night", "rain"))
@@ -202,14 +198,11 @@ def test_pairs_cli_errors_are_one_line(runner, nuscenes, tmp_path):
     assert result.exit_code == 2 and "hard_views.identity: -1.0 is out of range; allowed: >= 0" in result.output
 
 
-def test_pairs_on_the_robotcar_extractor_output(runner, tiny_tree, tmp_path):
+def test_pairs_on_the_robotcar_extractor_output(runner, tiny_robotcar, tmp_path):
     """The real RobotCar manifest (tiny synthetic tree) -> night translations -> pairs, through the CLI."""
-    from pipeline.config import RobotCarExtractConfig
-    from pipeline.data.robotcar.extract import run_extract
     from stages.cli import app
 
-    frames = tmp_path / "interim" / "robotcar"
-    run_extract(RobotCarExtractConfig(), tiny_tree / "robotcar", "M", frames, workers=1, progress=False)
+    frames = tiny_robotcar["frames"]  # the session's extraction (read-only)
     df, _ = read_frames(frames / "frames.parquet")
     _translate_by_copy(frames, df, tmp_path / "translated" / "robotcar", "robotcar", ("night",))
     out = tmp_path / "robotcar.parquet"

@@ -1,4 +1,4 @@
-"""Extracted split sizes beside the protocols' published ones (issue 14, item 5)."""
+"""Extracted split sizes beside the protocols' published ones."""
 
 from __future__ import annotations
 

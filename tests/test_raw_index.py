@@ -1,4 +1,4 @@
-"""The raw-tree index the extract stages depend on instead of the raw root (issue 14, item 2)."""
+"""The raw-tree index the extract stages depend on instead of the raw root."""
 
 from __future__ import annotations
 

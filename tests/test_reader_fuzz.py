@@ -1,4 +1,4 @@
-"""Mutated raw files of the tiny world: a clean error or an honest success, never a traceback (issue 13 item 2).
+"""Mutated raw files of the tiny world: a clean error or an honest success, never a traceback.
 
 Seeded draws of (file, mutation) over a RobotCar run and the nuScenes tree: truncation, zero length, bit
 flips, a deleted row of a text table, a NaN in a numeric field. Extraction (``skip_corrupt`` on and off)

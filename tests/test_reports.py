@@ -141,3 +141,84 @@ def test_seed_groups_gather_name_s_seed_runs_and_refuse_mixed_configurations():
         seed_groups(rows[:1] + [{"name": "a-s1", "params": {"train": {"seed": 1}, "m": 2}}])
     with pytest.raises(ValueError, match="repeat a train.seed"):
         seed_groups(rows[:1] + [{"name": "a-s1", "params": {"train": {"seed": 0}, "m": 1}}])
+
+
+# --- the evaluation report (reports/<dataset>.md): this run apart from the paper, counts, links, labels ----------
+
+def _condition_block(abs_rel: float, frames: int, caps: tuple[str, ...]) -> dict:
+    from pipeline.evaluation.metrics import METRIC_NAMES
+
+    block = {cap: {m: abs_rel if m == "abs_rel" else 0.5 for m in METRIC_NAMES} for cap in caps}
+    return block | {"counts": {"frames": frames, "no_gt": 0, **{cap: {"images": frames, "pixels": 100 * frames,
+                                                                      "ratio_median": 1.0, "ratio_std": 0.1}
+                                                                for cap in caps}}}
+
+
+def _result(dataset: str, frames: dict[str, int], model_dataset: str | None = None):
+    from pipeline.evaluation.evaluate import EvaluationResult
+
+    caps = (40.0, 60.0) if dataset == "robotcar" else (80.0,)
+    keys = tuple(f"{int(c)}m" for c in caps)
+    meta = {"kind": "promptmono", "path": "model.pt", "dataset": model_dataset or dataset, "size": [192, 96],
+            "backbone": "ResNet18", "train_data": "translated", "steps": 40, "pose_source": "gt", "profile": "demo",
+            "prompt_module": "gcpa"}
+    return EvaluationResult(
+        dataset=dataset, protocol="robotcar_adds" if dataset == "robotcar" else "nuscenes_md4all", scaling="median",
+        caps=caps, conditions=tuple(frames), metrics={c: _condition_block(0.2468, n, keys) for c, n in frames.items()},
+        baselines={"flat": {c: _condition_block(0.5791, n, keys) for c, n in frames.items()}}, bins=[],
+        per_image=[], samples=[], model=meta)
+
+
+def _sections(text: str) -> tuple[str, str]:
+    this_run, paper = text.split("\n## Paper, real data", 1)
+    assert "## This run" in this_run
+    return this_run, paper
+
+
+def test_the_report_keeps_the_papers_rows_in_their_own_tables_after_this_runs():
+    from pipeline.evaluation.report import render_markdown
+
+    text = render_markdown(_result("robotcar", {"day": 3, "night": 2}), "robotcar", _result(
+        "robotcar", {"day": 3}).model, "frames/robotcar")
+    this_run, paper = _sections(text)
+    assert "0.247" in this_run and "0.579" in this_run  # this run's model and baseline rows
+    assert "| ADDS |" not in this_run and "0.105" not in this_run  # no published row among them
+    assert "0.247" not in paper and "PromptMono (GCPA)" not in paper and "flat depth" not in paper
+    assert "| ADDS |" in paper and "0.105" in paper and "Table 3: Full model" in paper and "real data" in text
+    assert "paper (real RobotCar)" in text and "ours (this run, frames/robotcar)" in text
+
+
+def test_each_condition_of_the_report_says_its_own_test_frame_count():
+    from pipeline.evaluation.report import render_markdown
+
+    result = _result("robotcar", {"day": 3, "night": 2})
+    this_run, _ = _sections(render_markdown(result, "robotcar", result.model, "frames/robotcar"))
+    assert "### Day: 3 test frames" in this_run and "### Night: 2 test frames" in this_run
+    assert "5 test frames" not in this_run and "test frames per condition: Day 3, Night 2" in this_run
+    nuscenes = _result("nuscenes", {"day-clear": 4, "night": 1, "day-rain": 4})
+    this_run, _ = _sections(render_markdown(nuscenes, "nuscenes", nuscenes.model, "frames/nuscenes"))
+    assert "Day-clear 4, Night 1, Day-rain 4" in this_run
+
+
+def test_a_model_is_labelled_with_the_training_data_of_the_dataset_it_was_trained_on():
+    from pipeline.evaluation.report import render_markdown, train_data_label
+
+    robotcar_model = _result("nuscenes", {"day-clear": 4, "night": 4, "day-rain": 4}, model_dataset="robotcar")
+    this_run, _ = _sections(render_markdown(robotcar_model, "nuscenes", robotcar_model.model, "frames/nuscenes"))
+    assert "192x96 dT(n)" in this_run and "dT(nr)" not in this_run
+    assert train_data_label({"dataset": "nuscenes", "train_data": "translated", "size": [576, 320]},
+                            "robotcar") == ("M*", "dT(nr)")
+    assert train_data_label({"train_data": "translated", "size": [512, 256]}, "robotcar") == ("M", "dT(n)")
+
+
+def test_the_written_report_links_its_picture_and_its_distance_csv(tmp_path):
+    from pipeline.evaluation.report import write_report
+
+    result = _result("robotcar", {"day": 3, "night": 3})
+    md, png, csv = tmp_path / "reports" / "rc.md", tmp_path / "reports" / "rc_q.png", tmp_path / "plots" / "rc.csv"
+    md.parent.mkdir()
+    csv.parent.mkdir()
+    write_report(result, "robotcar", result.model, md, png, csv, data_label="frames/robotcar")
+    text = md.read_text()
+    assert "](rc_q.png)" in text and "](../plots/rc.csv)" in text
+    assert png.is_file() and csv.is_file()

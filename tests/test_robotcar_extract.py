@@ -16,8 +16,9 @@ from pipeline.data import depth_png, manifest
 from pipeline.data.errors import DataError
 from pipeline.data.robotcar import extract as ex
 from pipeline.data.robotcar import groundtruth as gtm
+from pipeline.data.robotcar import image_processing as improc
+from pipeline.data.robotcar import inputs, raw, splits
 from pipeline.data.robotcar import intrinsics as intr
-from pipeline.data.robotcar import raw, splits
 from pipeline.geometry.camera import inverse_warp
 from pipeline.geometry.transforms import se3_from_xyzrpy, se3_inverse
 from pipeline.synthetic import robotcar_format as rf
@@ -77,15 +78,14 @@ def centroid(img: np.ndarray) -> tuple[float, float]:
 
 
 @pytest.fixture(scope="module")
-def extracted(tiny_tree, tmp_path_factory) -> tuple[Path, Path, dict]:
-    """The whole tiny tree extracted with the default config (setting M, 2 workers)."""
-    out = tmp_path_factory.mktemp("extract") / "robotcar"
-    summary = ex.run_extract(RobotCarExtractConfig(), tiny_tree / "robotcar", "M", out, workers=2, progress=False)
-    return tiny_tree / "robotcar", out, summary
+def extracted(tiny_tree, tiny_robotcar) -> tuple[Path, Path, dict]:
+    """The whole tiny tree extracted with the default config (setting M, 2 workers): the session's extraction
+    (read-only)."""
+    return tiny_tree / "robotcar", tiny_robotcar["frames"], tiny_robotcar["summary"]
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Intrinsics (datasets.md §1.6)
+# Intrinsics (docs/reference/datasets.md §1.6)
 # ---------------------------------------------------------------------------------------------------------
 
 
@@ -142,7 +142,7 @@ def test_bad_crop_is_a_config_error():
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Image processing: LUT undistortion on a known distortion (formats.md A4/A5)
+# Image processing: LUT undistortion on a known distortion (docs/reference/raw_formats.md §A4/A5)
 # ---------------------------------------------------------------------------------------------------------
 
 SMALL_W, SMALL_H, SMALL_F = 320, 240, 250.0
@@ -172,7 +172,7 @@ def test_lut_undistortion_straightens_lines():
 
     mosaic, u, v = _distorted_mosaic(lines)
     full = CropSetting((0, 0, SMALL_W, SMALL_H), (SMALL_W, SMALL_H))
-    out = ex.process_mosaic(mosaic, ex.crop_maps(u, v, full)).astype(np.float64)[..., 1] / 255.0 - 0.1
+    out = improc.process_mosaic(mosaic, improc.crop_maps(u, v, full)).astype(np.float64)[..., 1] / 255.0 - 0.1
     raw_img = mosaic.astype(np.float64)
     cols = np.arange(10, SMALL_W - 10)
     for r in rows:
@@ -195,7 +195,7 @@ def test_lut_undistortion_maps_a_known_point_back():
 
     mosaic, u, v = _distorted_mosaic(dot)
     full = CropSetting((0, 0, SMALL_W, SMALL_H), (SMALL_W, SMALL_H))
-    out = ex.process_mosaic(mosaic, ex.crop_maps(u, v, full)).astype(np.float64)[..., 1]
+    out = improc.process_mosaic(mosaic, improc.crop_maps(u, v, full)).astype(np.float64)[..., 1]
     cu, cv = centroid(np.where(out > 5, out, 0))
     assert (cu, cv) == pytest.approx((x, y), abs=0.1)
     du, dv = centroid(np.where(mosaic > 5, mosaic.astype(np.float64), 0))
@@ -207,17 +207,17 @@ def test_processing_matches_the_reference_path(tiny_tree):
     bit-identical; the default two-stage resampling is too when the scale is an integer (Mstar), and within
     a fraction of a grey level otherwise."""
     root = tiny_tree / "robotcar"
-    cam = ex.load_camera(root)
+    cam = inputs.load_camera(root)
     t = int(frame_times(root)[4, 0])
     path = root / DAY / "stereo" / "left" / f"{t}.png"
-    mosaic = ex.decode_raw_png(path)
+    mosaic = improc.decode_raw_png(path)
     for name, setting in RobotCarExtractConfig().settings.items():
         x0, y0, w, h = setting.crop
         ref = raw.load_stereo_image(path, cam.map_x, cam.map_y)[y0 : y0 + h, x0 : x0 + w]
         ref = cv2.resize(ref, setting.size, interpolation=cv2.INTER_AREA)[..., ::-1]
-        exact = ex.process_mosaic(mosaic, ex.crop_maps(cam.map_x, cam.map_y, setting, exact=True))
+        exact = improc.process_mosaic(mosaic, improc.crop_maps(cam.map_x, cam.map_y, setting, exact=True))
         assert np.array_equal(exact, ref), name
-        fast = ex.process_mosaic(mosaic, ex.crop_maps(cam.map_x, cam.map_y, setting))
+        fast = improc.process_mosaic(mosaic, improc.crop_maps(cam.map_x, cam.map_y, setting))
         diff = np.abs(fast.astype(np.int16) - ref)
         if name == "Mstar":
             assert diff.max() == 0
@@ -233,12 +233,13 @@ def test_two_stage_resampling_keeps_the_pixel_centre_geometry():
     cols, rows = np.meshgrid(np.arange(SMALL_W, dtype=np.float32), np.arange(SMALL_H, dtype=np.float32))
     s = setting.size[0] / setting.crop[2]
     for exact in (True, False):
-        out = ex.process_mosaic(mosaic, ex.crop_maps(cols, rows, setting, exact=exact))[..., 1].astype(np.float64)
+        maps = improc.crop_maps(cols, rows, setting, exact=exact)
+        out = improc.process_mosaic(mosaic, maps)[..., 1].astype(np.float64)
         assert centroid(out) == pytest.approx(((x - 16 + 0.5) * s - 0.5, (y - 40 + 0.5) * s - 0.5), abs=0.03)
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Splits (datasets.md §1.2-1.3)
+# Splits (docs/reference/datasets.md §1.2-1.3)
 # ---------------------------------------------------------------------------------------------------------
 
 
@@ -505,8 +506,10 @@ def test_warping_consistency_on_processed_images(extracted):
 
 
 def test_rerun_is_byte_identical_and_independent_of_workers(extracted, tiny_tree, tmp_path):
-    root, out, _ = extracted
-    first = _without_timing(_files(out))
+    root, shared, _ = extracted
+    first = _without_timing(_files(shared))
+    out = tmp_path / "again"
+    shutil.copytree(shared, out)  # the session's extraction stays read-only: rerun over a copy of it
     ex.run_extract(RobotCarExtractConfig(), root, "M", out, workers=2, progress=False)  # rerun in place
     assert _without_timing(_files(out)) == first
     one = tmp_path / "one"

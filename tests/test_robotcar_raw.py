@@ -1,5 +1,5 @@
 """RobotCar raw-format layer: the writer (pipeline.synthetic.robotcar_format) and the strict reader
-(pipeline.data.robotcar.raw) against each other and against the conventions of formats.md Part A."""
+(pipeline.data.robotcar.raw) against each other and against the conventions of docs/reference/raw_formats.md Part A."""
 
 from __future__ import annotations
 
@@ -118,7 +118,7 @@ def test_lut_wrong_size_raises_naming_file(tmp_path):
 
 
 def test_official_lut_size():
-    """formats.md A5: a 1280x960 LUT file is 19,660,800 bytes."""
+    """docs/reference/raw_formats.md §A5: a 1280x960 LUT file is 19,660,800 bytes."""
     assert 2 * w.STEREO_WIDTH * w.STEREO_HEIGHT * 8 == 19_660_800
 
 
@@ -143,7 +143,7 @@ def test_lut_u_shift_moves_output_one_column(tmp_path):
     img = np.random.default_rng(4).integers(1, 256, (40, 60, 3), dtype=np.uint8)
     out = raw.undistort(img, map_x, map_y)
     np.testing.assert_array_equal(out[:, :-1], img[:, 1:])  # out(row, col) = img(row, col + 1)
-    assert np.all(out[:, -1] == 0)  # sampled outside the image -> 0 (formats.md A5)
+    assert np.all(out[:, -1] == 0)  # sampled outside the image -> 0 (docs/reference/raw_formats.md §A5)
 
 
 def test_inverse_maps_invert_the_forward_model():
@@ -238,7 +238,7 @@ def test_camera_model_five_lines_and_round_trip(tmp_path):
     assert (model.fx, model.fy, model.cx, model.cy) == (983.044006, 983.044006, 643.646973, 493.378998)
     np.testing.assert_array_equal(model.G_camera_image, w.G_CAMERA_IMAGE_STEREO)
     assert model.lut_path == tmp_path / "stereo_wide_left_distortion_lut.bin"
-    # image z (optical axis) is camera x (forward): formats.md A5
+    # image z (optical axis) is camera x (forward): docs/reference/raw_formats.md §A5
     np.testing.assert_array_equal(model.G_camera_image[:3, :3] @ [0, 0, 1], [1, 0, 0])
 
 
@@ -326,7 +326,7 @@ def test_vo_write_read_chain_reproduces_poses(tmp_path):
     assert lines[0] == "source_timestamp,destination_timestamp,x,y,z,roll,pitch,yaw" and len(lines) == 60
     assert lines[1].startswith(f"{t[1]},{t[0]},")  # source = newer frame
     vo = raw.read_vo(path)
-    assert np.all(vo.relative[:, 0, 3] > 0)  # forward driving gives positive x (formats.md A8)
+    assert np.all(vo.relative[:, 0, 3] > 0)  # forward driving gives positive x (docs/reference/raw_formats.md §A8)
     chained = raw.chain_vo(vo, require_contiguous=True)
     np.testing.assert_array_equal(chained.timestamps, t)
     expected = se3_inverse(poses[0]) @ poses
@@ -401,7 +401,7 @@ def test_interpolate_poses_knots_halfway_and_bracket():
     full_angle = rotation_angle(p0[:3, :3].T @ p1[:3, :3])
     assert abs(rotation_angle(p0[:3, :3].T @ half[:3, :3]) - full_angle / 2) < 1e-12
     assert abs(rotation_angle(half[:3, :3].T @ p1[:3, :3]) - full_angle / 2) < 1e-12
-    # Not the SDK's zero-order hold (formats.md A9 defect 1): a quarter of the way is a quarter.
+    # Not the SDK's zero-order hold (docs/reference/raw_formats.md §A9 defect 1): a quarter of the way is a quarter.
     quarter = raw.interpolate_poses(times, poses, [1_150_000])[0]
     np.testing.assert_allclose(quarter[:3, 3], 0.75 * p1[:3, 3] + 0.25 * p2[:3, 3], atol=1e-12)
     for outside in (999_999, 1_300_001):  # defect 3: no wrapping or holding outside the bracket

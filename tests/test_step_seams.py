@@ -1,4 +1,4 @@
-"""Known answers where the training step meets the dataset and the geometry (issue 15, item 1).
+"""Known answers where the training step meets the dataset and the geometry.
 
 On the tiny synthetic RobotCar world, whose renderer also wrote the exact depth of every frame
 (``<run>/synthetic_gt/depth/<t>.png``): the transforms the step uses are ``inv(T_world_source) @

@@ -177,7 +177,7 @@ def test_nuscenes_val_scenes_share_streets_not_poses_across_conditions(tiny_tree
 
 
 def test_figures_against_ground_truth(tiny_tree):
-    """The issue's yardsticks on the tiny tree: warping, devkit projection, reader recovery."""
+    """The yardsticks on the tiny tree: warping, devkit projection, reader recovery."""
     report = checks.run_checks(tiny_tree, pairs=3)
     warp = report["warp_mae"]
     assert warp["robotcar"]["day-clear"]["warped_mae"] < 0.03

@@ -1,4 +1,4 @@
-"""The training stage (issue 5): sampler, augmentation, dataset, the siamese step, the CLI run,
+"""The training stage: sampler, augmentation, dataset, the siamese step, the CLI run,
 determinism, exact resume after SIGKILL and a 2-process torchrun (gloo) run."""
 
 from __future__ import annotations
@@ -228,14 +228,17 @@ def test_velocity_term_pulls_the_learned_translation_towards_the_ego_motion(tiny
 
 
 @pytest.fixture(scope="module")
-def first_run(runner, tiny_robotcar, tmp_path_factory):
-    from stages.cli import app
+def first_run(runner, tiny_robotcar, build_shared):
+    """One tiny training run, shared by the test workers (read-only)."""
 
-    root = tmp_path_factory.mktemp("train_run")
-    result = runner.invoke(app, _train_args(tiny_robotcar, root / "out", root / "ckpt", "--metrics",
-                                            str(root / "metrics.json")))
-    assert result.exit_code == 0, result.output
-    return root
+    def build(root: Path) -> None:
+        from stages.cli import app
+
+        result = runner.invoke(app, _train_args(tiny_robotcar, root / "out", root / "ckpt", "--metrics",
+                                                str(root / "metrics.json")))
+        assert result.exit_code == 0, result.output
+
+    return build_shared("train_first_run", build)
 
 
 def test_train_stage_writes_model_summary_and_checkpoint(first_run):

@@ -85,13 +85,9 @@ def test_paired_renders_of_another_tree_are_not_scored(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def tiny_ns_frames(tiny_tree, tmp_path_factory):
-    from pipeline.config import NuScenesExtractConfig
-    from pipeline.data.nuscenes.extract import run_extract
-
-    out = tmp_path_factory.mktemp("score") / "interim-nuscenes"
-    run_extract(NuScenesExtractConfig(), tiny_tree / "nuscenes", out, workers=1, progress=False)
-    return out
+def tiny_ns_frames(tiny_nuscenes):
+    """The session's tiny nuScenes extraction (default config; read-only)."""
+    return tiny_nuscenes["frames"]
 
 
 @pytest.fixture(scope="module")

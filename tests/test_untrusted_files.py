@@ -1,4 +1,4 @@
-"""Every loader of a weights file refuses a pickle that carries code, and the code never runs (issue 15, item 4).
+"""Every loader of a weights file refuses a pickle that carries code, and the code never runs.
 
 The payload writes a marker file when unpickled. It is first shown to be live (``torch.load`` with
 ``weights_only=False`` runs it), then handed to every entry point that reads weights: the library loaders

@@ -1,4 +1,4 @@
-"""pipeline.utils.workers: spawned workers whose death is an error, never a hang (issue 13).
+"""pipeline.utils.workers: spawned workers whose death is an error, never a hang.
 
 ``multiprocessing.Pool`` waits for ever when a worker exits abruptly (a full disk during RobotCar extraction
 hung that way); the cases below each run in a subprocess with a time limit, so a regression fails instead of

@@ -26,7 +26,7 @@ class CropSetting:
 
     def __post_init__(self) -> None:
         x0, y0, w, h = self.crop
-        if x0 + w > 1280 or y0 + h > 960:  # the undistorted Bumblebee XB3 image (formats.md A4)
+        if x0 + w > 1280 or y0 + h > 960:  # the undistorted Bumblebee XB3 image (docs/reference/raw_formats.md §A4)
             raise ConfigError(f"extract.robotcar.settings: crop {list(self.crop)} must lie inside the 1280x960 image")
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 from pipeline.config.params import Params
-from pipeline.config.schema import ConfigError, build
+from pipeline.config.schema import ConfigError, build, check_key
 
 
 def apply_override(data: dict, assignment: str) -> None:
@@ -37,6 +37,17 @@ def apply_override(data: dict, assignment: str) -> None:
     node[parts[-1]] = value
 
 
+def check_override_key(assignment: str) -> None:
+    """Blame an override whose key names no param: "--set model.gcpaa=false: unknown key 'gcpaa' in model; did you
+    mean 'gcpa'?" (the malformed ones are left to :func:`apply_override`)."""
+    key = assignment.split("=", 1)[0].strip()
+    if "=" in assignment and key:
+        try:
+            check_key(Params, key)
+        except ConfigError as e:
+            raise ConfigError(f"--set {assignment}: {e}") from None
+
+
 def load_params(path: str | Path = "params.yaml", overrides: typing.Sequence[str] = ()):
     """Read ``path``, apply overrides and return the typed :class:`pipeline.config.params.Params`."""
     path = Path(path)
@@ -49,6 +60,7 @@ def load_params(path: str | Path = "params.yaml", overrides: typing.Sequence[str
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level")
     for assignment in overrides:
+        check_override_key(assignment)
         apply_override(data, assignment)
     try:
         return build(Params, data)

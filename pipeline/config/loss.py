@@ -1,4 +1,4 @@
-"""Schema of the ``loss`` section (paper Eq. 1-2, 7-9, 14-15; Monodepth2 defaults)."""
+"""Schema of the ``loss`` section (paper Eq. 2-3, 7-9, 14, 16; Monodepth2 defaults)."""
 
 from __future__ import annotations
 
@@ -18,16 +18,16 @@ class LossConfig:
     # Over this many steps from velocity_start_step the term's weight grows linearly from 0 to velocity_weight
     # (0: the full weight at once). A strong term switched on at once fixes |t| before the direction forms.
     velocity_ramp_steps: NonNegativeInt = 0
-    ssim_alpha: Probability = 0.85  # alpha of pe (Eq. 2)
+    ssim_alpha: Probability = 0.85  # alpha of pe (Eq. 3)
     automask: bool = True  # Monodepth2 auto-masking of static pixels
-    min_reprojection: bool = True  # per-pixel minimum over sources (Eq. 1); false: average
+    min_reprojection: bool = True  # per-pixel minimum over sources (Eq. 2); false: average
     sd_norm: Literal["mse", "l1"] = "mse"  # Eq. 9 ||1/D^h - 1/D^e||_2 read as the per-pixel mean squared error
     # Divide each branch's disparity by its own per-image mean before Eq. 9 (as the smoothness term does,
     # Monodepth2): L_sd then has no gradient along the global depth scale, which learned poses leave free
     # (alone not enough to keep the learned-pose regime from collapsing: reports/bench_selfsup.md, R8).
     sd_mean_normalised: bool = False
     # The easy branch's network (pipeline/train/teacher.py): self = the depth net itself (the paper); ema = an
-    # exponential moving average of it with this decay (stable with learned poses, issue 11)
+    # exponential moving average of it with this decay (stable with learned poses)
     sd_teacher: Literal["self", "ema"] = "self"
     sd_teacher_decay: Annotated[float, Range(0, 1, high_open=True)] = 0.99
     # BatchNorm in the easy (teacher) pass: batch = it normalises with the easy batch's own statistics and

@@ -23,6 +23,9 @@ class ModelConfig:
     # torchvision ImageNet state_dict file (resnet18-f37072fd.pth); null: random init
     pretrained: Optional[FilePath] = None
     monodepth2_weights: Optional[FilePath] = None  # Monodepth2 folder (encoder.pth, depth.pth, pose*.pth) to start from
+    # where the depth encoder of a training run starts: scratch = `pretrained` (or random init when null);
+    # pretrained = the encoder of the dataset's pretrain stage (which itself starts from `pretrained`), fresh decoder
+    init: Literal["scratch", "pretrained"] = "scratch"
     gcpa: bool = True  # a prompt module at the deepest decoder level (Eq. 15); false: the Monodepth2 baseline
     prompt: Literal["gcpa", "pgm_pim"] = "gcpa"  # gcpa (ours, Eq. 10-13) | pgm_pim (PromptIR, Table 4 row 1)
     cgpb: bool = True  # content-gated perception block on the prompts (Eq. 11); false: Table 4 row 2
@@ -32,7 +35,7 @@ class ModelConfig:
     # k of the multi-head cross prompting attention (Eq. 12)
     heads: Annotated[int, Range(1, DEEPEST_DECODER_CHANNELS)] = 8
     ffn_expansion: Annotated[float, Range(0, 16, low_open=True)] = 2.66  # GDFN hidden width factor (Restormer)
-    # PromptIR PGM prompt channels (~1.7M with 32x32 prompts, models.md §5)
+    # PromptIR PGM prompt channels (~1.7M with 32x32 prompts, docs/reference/model.md §5)
     pgm_prompt_dim: Annotated[int, Range(1, 1024)] = 64
     pgm_prompt_len: Annotated[int, Range(1, 64)] = 5
     pgm_prompt_size: tuple[Annotated[int, Range(1, 256)], Annotated[int, Range(1, 256)]] = (32, 32)
@@ -55,6 +58,9 @@ class ModelConfig:
             raise ConfigError(f"model.scales: expected increasing scales from 0 within 0..3, got {list(self.scales)}")
         if self.init_depth_m is not None and not self.min_depth < self.init_depth_m < self.max_depth:
             raise ConfigError(f"model.init_depth_m: must lie in ({self.min_depth}, {self.max_depth}) or be null")
+        if self.init == "pretrained" and self.monodepth2_weights is not None:
+            raise ConfigError("model.init: pretrained and model.monodepth2_weights both give the encoder's starting "
+                              "weights; set monodepth2_weights to null or init to scratch")
         if DEEPEST_DECODER_CHANNELS % self.heads:
             raise ConfigError(f"model.heads: {self.heads} must divide the prompt level's {DEEPEST_DECODER_CHANNELS} "
                               "channels (1, 2, 4, 8, ...)")

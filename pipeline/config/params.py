@@ -9,6 +9,7 @@ from pipeline.config.extract import ExtractConfig
 from pipeline.config.loss import LossConfig
 from pipeline.config.model import ModelConfig, PoseConfig
 from pipeline.config.pairs import PairsConfig
+from pipeline.config.pretrain import PretrainConfig
 from pipeline.config.realism import RealismConfig
 from pipeline.config.synth import SynthConfig
 from pipeline.config.train import TrainConfig
@@ -27,5 +28,6 @@ class Params:
     pose: PoseConfig = field(default_factory=PoseConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     realism: RealismConfig = field(default_factory=RealismConfig)

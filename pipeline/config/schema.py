@@ -15,6 +15,7 @@ them and ``loader.py`` reads ``params.yaml``, so imports inside the package run 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import types
 import typing
@@ -173,8 +174,8 @@ def build(cls: type, data: dict, prefix: str = "") -> Any:
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(data) - set(names))
     if unknown:
-        where = prefix or "params"
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {names}")
+        keys = ", ".join(f"{k!r}{f' (did you mean {m!r}?)' if (m := closest(k, names)) else ''}" for k in unknown)
+        raise ConfigError(f"{prefix or 'params'}: unknown key(s) {keys}; allowed: {names}")
     kwargs = {}
     for name in names:
         if name in data:
@@ -189,6 +190,47 @@ def build(cls: type, data: dict, prefix: str = "") -> Any:
         if prefix and not str(e).startswith(prefix):
             raise ConfigError(f"{prefix}: {e}") from None
         raise
+
+
+def closest(key: str, allowed: typing.Sequence[str]) -> str | None:
+    """The allowed name most like ``key`` (a typo's intended name: difflib's ratio >= 0.6), None when none is."""
+    matches = difflib.get_close_matches(str(key), list(allowed), n=1)
+    return matches[0] if matches else None
+
+
+def _unwrapped(tp: Any) -> Any:
+    """``tp`` without ``Annotated`` and without ``None`` of an optional (a union of several types: as it is)."""
+    while True:
+        if typing.get_origin(tp) is Annotated:
+            tp = typing.get_args(tp)[0]
+        elif typing.get_origin(tp) in (typing.Union, types.UnionType):
+            args = [a for a in typing.get_args(tp) if a is not type(None)]
+            if len(args) != 1:
+                return tp
+            tp = args[0]
+        else:
+            return tp
+
+
+def check_key(cls: type, key: str) -> None:
+    """Raise ConfigError when the dotted ``key`` (an override's, ``model.gcpa``) names no field of dataclass ``cls``:
+    "unknown key 'gcpaa' in model; did you mean 'gcpa'?". A mapping field (``train.profiles``) takes any key;
+    below a field that is neither a dataclass nor a mapping the key is left to :func:`build`'s checks."""
+    tp, parts = cls, key.split(".")
+    for i, part in enumerate(parts):
+        tp = _unwrapped(tp)
+        if dataclasses.is_dataclass(tp):
+            names = [f.name for f in dataclasses.fields(tp)]
+            if part not in names:
+                where = ".".join(parts[:i]) or "params"
+                match = closest(part, names)
+                raise ConfigError(f"unknown key {part!r} in {where}; "
+                                  + (f"did you mean {match!r}?" if match else f"allowed: {names}"))
+            tp = typing.get_type_hints(tp, include_extras=True)[part]
+        elif typing.get_origin(tp) is dict:
+            tp = typing.get_args(tp)[1]
+        else:
+            return
 
 
 def to_dict(obj: Any) -> Any:

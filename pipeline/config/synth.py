@@ -149,7 +149,7 @@ class RobotCarSynthConfig:
     chunks: Annotated[int, Range(2)] = 6
     frames_per_chunk: PositiveInt = 30  # frames of every training chunk (and of the test chunk unless test_frames)
     test_frames: PositiveInt | None = None  # frames of the last (test) chunk; null = frames_per_chunk
-    camera_hz: Positive = 16.0  # Bumblebee XB3 rate (formats.md A4)
+    camera_hz: Positive = 16.0  # Bumblebee XB3 rate (docs/reference/raw_formats.md §A4)
     lidar_hz: Positive = 50.0  # LMS-151 rate
     lidar_margin_s: NonNegative = 5.0  # laser scans and poses extend this far beyond the first/last frame
     ins_hz: Positive = 50.0

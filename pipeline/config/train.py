@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Literal, Optional
+from typing import Annotated, Literal, Optional, Union
 
 from pipeline.config.schema import (
     ConfigError,
@@ -98,7 +98,9 @@ class TrainConfig:
     amp: bool = True  # CUDA: bf16 autocast + channels_last; ignored on CPU unless cpu_bf16
     cpu_bf16: bool = False
     deterministic: bool = True  # torch.use_deterministic_algorithms (CPU runs are bit-reproducible)
-    threads: Optional[Annotated[int, Range(1, 1024)]] = None  # torch intra-op threads (null: torch's default)
+    # CPU intra-op threads: auto (the cores other processes leave free, re-checked during the run:
+    # pipeline/train/threads.py) | a count (bit-reproducible across loads) | null (torch's default, one per core)
+    threads: Union[Annotated[int, Range(1, 1024)], Literal["auto"], None] = "auto"
     # decoded training images kept in memory per data process (0 = off); results unchanged
     image_cache_mb: Annotated[int, Range(0, 1 << 20)] = 1024
 

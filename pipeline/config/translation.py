@@ -1,6 +1,6 @@
-"""Schema of the ``translation`` section (CycleGAN day -> night / day -> rain, paper §3.2.1 Eq. 3).
+"""Schema of the ``translation`` section (CycleGAN day -> night / day -> rain, paper §3.2.1 Eq. 4).
 
-Every default of :class:`GanProfile` is the original CycleGAN's (``shared/reference/models.md`` §4:
+Every default of :class:`GanProfile` is the original CycleGAN's (``docs/reference/model.md`` §4:
 junyanz/pytorch-CycleGAN-and-pix2pix ``options/{base,train}_options.py``, ``models/networks.py``,
 ``models/cycle_gan_model.py``), so ``profiles: {faithful: {}}`` is the published configuration. The
 embedded demo selects a shrunk profile (``translation.profile``) to fit its CPU budget.

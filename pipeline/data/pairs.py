@@ -2,8 +2,8 @@
 
 PromptMono trains on pairs ``(I^h, I^e)`` (paper §3.2.1): the easy view ``I^e`` is a day-clear image,
 the hard view ``I^h`` is either the same image translated into a challenging condition by a CycleGAN
-(Eq. 3) or the easy image itself (identity). The pose network and the photometric loss use the easy
-target and its easy neighbours (Eq. 9-10).
+(Eq. 4) or the easy image itself (identity). The pose network and the photometric loss use the easy
+target and its easy neighbours (Eq. 7-8).
 
 **Samples**: :func:`pipeline.data.samples.sample_rows` (day-clear train targets with both neighbours).
 

@@ -1,8 +1,8 @@
-"""The split sizes the protocols publish, and a comparison of an extraction's counts with them (issue 14).
+"""The split sizes the protocols publish, and a comparison of an extraction's counts with them.
 
 A trimmed test list, a partial download or a different static filter changes how many frames are scored; the
 extraction records every split's count beside the published one (``summary.json``, the manifest metadata,
-the evaluation report's header) and warns on a difference. Sources: ``datasets.md`` §1.3 (ADDS, RNW/STEPS
+the evaluation report's header) and warns on a difference. Sources: ``docs/reference/datasets.md`` §1.3 (ADDS, RNW/STEPS
 list files) and §2.1 (md4all nuScenes). On the synthetic world every count differs (it is small): the
 warning says so, it is not an error.
 """

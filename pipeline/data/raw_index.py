@@ -1,4 +1,4 @@
-"""A small fingerprint of a raw dataset tree, so DVC never hashes the tree itself (issue 14, item 2).
+"""A small fingerprint of a raw dataset tree, so DVC never hashes the tree itself.
 
 A DVC dependency on the raw root makes DVC md5 every file of every sensor before the stage runs (about
 300 GB for nuScenes trainval) and after any change. The extraction stages depend instead on an index JSON
@@ -22,11 +22,11 @@ from typing import Iterable, Mapping
 
 from pipeline.utils.hashing import sha256_file
 
-#: RobotCar files hashed by content, per run folder (formats.md A2, A3, A6)
+#: RobotCar files hashed by content, per run folder (docs/reference/raw_formats.md §A2, A3, A6)
 ROBOTCAR_RUN_FILES = ("stereo.timestamps", "lms_front.timestamps", "vo/vo.csv", "gps/ins.csv")
 #: RobotCar blob folders, per run (names and sizes only)
 ROBOTCAR_RUN_BLOBS = ("stereo/left", "lms_front")
-#: RobotCar folders of the root hashed by content (camera models + LUTs, extrinsics; formats.md A5)
+#: RobotCar folders of the root hashed by content (camera models + LUTs, extrinsics; docs/reference/raw_formats.md §A5)
 ROBOTCAR_ROOT_FOLDERS = ("models", "extrinsics")
 #: nuScenes blob folders read by the extraction (CAM_FRONT keyframes and sweeps, LIDAR_TOP keyframes; maps)
 NUSCENES_BLOBS = ("samples/CAM_FRONT", "sweeps/CAM_FRONT", "samples/LIDAR_TOP", "maps")

@@ -13,8 +13,12 @@ never from the name) and refuses a group whose runs differ in any other param or
 from __future__ import annotations
 
 import json
+import os
 import re
+import shutil
 import subprocess
+import sys
+from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 #: params that define the ablation rows (Table 1 train data, Table 3, Table 4, pose and budget)
@@ -25,9 +29,22 @@ HEADLINE = ("abs_rel", "a1")
 NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "intervals", "pose", "stage_seconds")
 
 
+def dvc_executable() -> str:
+    """The ``dvc`` beside the running interpreter (the virtual environment's bin/, where installing this package
+    put it, also when that folder is not on PATH), else the first on PATH."""
+    beside = Path(sys.executable).parent / "dvc"
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return str(beside)
+    found = shutil.which("dvc")
+    if found is None:
+        raise RuntimeError(f"dvc not found beside {sys.executable} nor on PATH (pip install dvc, or pass a saved "
+                           "`dvc exp show --json` output)")
+    return found
+
+
 def dvc_exp_show(extra: Iterable[str] = ()) -> list[dict]:
     """``dvc exp show --json`` (all branches' experiments) as parsed JSON."""
-    out = subprocess.run(["dvc", "exp", "show", "--json", *extra], capture_output=True, text=True)
+    out = subprocess.run([dvc_executable(), "exp", "show", "--json", *extra], capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"dvc exp show failed: {out.stderr.strip()[-500:]}")
     return json.loads(out.stdout or "[]")

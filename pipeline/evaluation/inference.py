@@ -2,10 +2,10 @@
 
 Models: a PromptMono ``model.pt`` (``pipeline.models.checkpoint.read_model``: the DepthNet state dict and the
 params it was trained with) or an official Monodepth2 weights folder (``encoder.pth`` + ``depth.pth``,
-``shared/reference/models.md`` §1.7; network size from the ``height``/``width`` entries of encoder.pth,
+``docs/reference/model.md`` §1.7; network size from the ``height``/``width`` entries of encoder.pth,
 disparity range Monodepth2's default 0.1-100 m).
 
-Prediction (Monodepth2 ``evaluate_depth.py``, models.md §1.6; ADDS the same): the extracted test image is
+Prediction (Monodepth2 ``evaluate_depth.py``, docs/reference/model.md §1.6; ADDS the same): the extracted test image is
 resized with cv2 INTER_AREA to the network size when they differ (the extractor's own resampling), the
 sigmoid output of scale 0 goes through ``disp_to_depth(min_depth, max_depth)``, and the *scaled
 disparity* is brought to the GT resolution as the protocol says (:func:`to_gt_resolution`).
@@ -26,6 +26,7 @@ from pipeline.geometry.warp import disp_to_depth
 from pipeline.models.checkpoint import (
     DEPTH_DECODER_FILE,
     DEPTH_ENCODER_FILE,
+    MODEL_FILE,
     CheckpointError,
     load_checkpoint,
     load_monodepth2_weights,
@@ -34,7 +35,7 @@ from pipeline.models.checkpoint import (
 )
 from pipeline.models.depth_net import DepthNet
 
-#: a key only ResNet-50 (bottleneck blocks) has in a Monodepth2 encoder.pth (models.md §1.7)
+#: a key only ResNet-50 (bottleneck blocks) has in a Monodepth2 encoder.pth (docs/reference/model.md §1.7)
 RESNET50_MARKER_KEY = "encoder.layer1.0.conv3.weight"
 
 
@@ -90,12 +91,15 @@ def _monodepth2_model(folder: Path) -> tuple[DepthNet, dict]:
 
 
 def load_depth_model(path: str | Path) -> tuple[DepthNet, dict]:
-    """``(DepthNet in eval mode, meta)`` of a PromptMono ``model.pt`` or a Monodepth2 weights folder.
+    """``(DepthNet in eval mode, meta)`` of a PromptMono ``model.pt`` (or the folder of `promptmono train` that
+    holds it) or a Monodepth2 weights folder.
 
     ``meta``: kind, path, dataset, size [W, H], min_depth, max_depth, encoder_layers, backbone, prompt_module,
     steps, pose_source, train_data, profile, velocity_weight. CheckpointError / ConfigError when unusable.
     """
     path = Path(path)
+    if path.is_dir() and (path / MODEL_FILE).is_file() and not (path / DEPTH_ENCODER_FILE).is_file():
+        path = path / MODEL_FILE
     net, meta = _monodepth2_model(path) if path.is_dir() else _promptmono_model(path)
     return net.eval(), meta
 

@@ -1,6 +1,6 @@
 """The seven depth metrics of Eigen et al. (NIPS 2014) for one image, and their mean over images.
 
-Definitions (``shared/reference/models.md`` §1.6, Monodepth2 ``evaluate_depth.py``; identical in ADDS,
+Definitions (``docs/reference/model.md`` §1.6, Monodepth2 ``evaluate_depth.py``; identical in ADDS,
 RNW/STEPS ``evaluation/eval_robotcar.py`` and md4all ``utils/depth.py``), over the N valid pixels with
 GT depth g and predicted depth p:
 
@@ -8,7 +8,7 @@ GT depth g and predicted depth p:
 - ``rmse = sqrt(mean((g - p)^2))``, ``rmse_log = sqrt(mean((ln g - ln p)^2))``
 - ``a1, a2, a3`` = fraction of pixels with ``max(g/p, p/g) < 1.25, 1.25^2, 1.25^3`` (strict)
 
-:func:`depth_metrics` is the order of operations of RNW/STEPS and md4all (datasets.md §1.7, §2.5):
+:func:`depth_metrics` is the order of operations of RNW/STEPS and md4all (docs/reference/datasets.md §1.7, §2.5):
 valid = ``min_depth < g < max_depth`` (both bounds **strict**: RNW ``(gt > min) & (gt < max)``, md4all
 ``(gt_i > min_depth) & (gt_i < max_depth)``, Monodepth2's eigen split ``gt > 1e-3 & gt < 80``), then the
 optional per-image median ratio ``median(g) / median(p)`` over the valid pixels, then ``p`` clamped to

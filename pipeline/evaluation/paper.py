@@ -2,7 +2,7 @@
 
 All of them were measured on the REAL datasets (Oxford RobotCar ADDS test lists: 451 day / 411 night
 frames; nuScenes val: 4449 day-clear / 602 night / 968 day-rain keyframes); a run on the synthetic world
-is not comparable to them. Source: ``shared/reference/paper.tex`` (line numbers below).
+is not comparable to them. Source: the paper's Tables 1-4, restated in ``docs/reference/paper.md`` §4.3-4.4.
 
 Train-data notation of the paper: M = monocular 512x256, M* = monocular 576x320, v = weak velocity
 supervision; d = day-clear, n = night, r = day-rain frames, T(.) = translated data.
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-#: Table 1 metric order (paper.tex line 390-399): Error absRel sqRel RMSE RMSElog | Accuracy delta < 1.25^k
+#: Table 1 metric order: Error absRel sqRel RMSE RMSElog | Accuracy delta < 1.25^k
 TABLE1_METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
-#: Table 2 metrics per condition (paper.tex line 503-510)
+#: Table 2 metrics per condition
 TABLE2_METRICS = ("abs_rel", "rmse", "a1")
 TABLE2_CONDITIONS = ("day-clear", "night", "day-rain")
-#: Tables 3-4 metrics (paper.tex lines 619-624, 661-666), all at 60 m on RobotCar
+#: Tables 3-4 metrics, all at 60 m on RobotCar
 ABLATION_METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1")
 ABLATION_CAP_M = 60.0
 
@@ -37,31 +37,31 @@ def _row(condition: str, cap: float, method: str, frames: str, data: str, backbo
     return PaperRow(method, frames, data, backbone, dict(zip(TABLE1_METRICS, values, strict=True)), condition, cap)
 
 
-# Table 1 "Comparison on the Oxford RobotCar dataset" (paper.tex lines 385-486).
+# Table 1 "Comparison on the Oxford RobotCar dataset" (docs/reference/paper.md §4.3).
 TABLE1: tuple[PaperRow, ...] = (
-    # Day, 40 m (lines 400-412)
+    # Day, 40 m
     _row("day", 40, "Monodepth2", "M", "d", "ResNet18", 0.117, 0.673, 3.747, 0.161, 0.867, 0.973, 0.991),
     _row("day", 40, "Monodepth2", "M", "n", "ResNet18", 0.306, 2.313, 5.468, 0.325, 0.545, 0.842, 0.937),
     _row("day", 40, "ADDS", "M", "dT(n)", "ResNet18", 0.109, 0.584, 3.578, 0.153, 0.880, 0.976, 0.992),
     _row("day", 40, "PromptMono (Ours)", "M", "dT(n)", "ResNet18", 0.105, 0.570, 3.347, 0.147, 0.884, 0.976, 0.993),
-    # Day, 60 m (lines 413-426)
+    # Day, 60 m
     _row("day", 60, "Monodepth2", "M", "d", "ResNet18", 0.124, 0.931, 5.208, 0.178, 0.844, 0.963, 0.989),
     _row("day", 60, "Monodepth2", "M", "n", "ResNet18", 0.294, 2.533, 7.278, 0.338, 0.541, 0.831, 0.934),
     _row("day", 60, "ADDS", "M", "dT(n)", "ResNet18", 0.115, 0.794, 4.855, 0.168, 0.863, 0.967, 0.989),
     _row("day", 60, "PromptMono (Ours)", "M", "dT(n)", "ResNet18", 0.111, 0.784, 4.692, 0.161, 0.867, 0.968, 0.990),
-    # Night, 40 m (lines 428-446)
+    # Night, 40 m
     _row("night", 40, "Monodepth2", "M", "d", "ResNet18", 0.477, 5.389, 9.163, 0.466, 0.351, 0.635, 0.826),
     _row("night", 40, "Monodepth2", "M", "n", "ResNet18", 0.661, 25.213, 12.187, 0.553, 0.551, 0.849, 0.914),
     _row("night", 40, "Monodepth2+CycleGAN", "M", "d", "ResNet18", 0.246, 2.870, 7.377, 0.289, 0.672, 0.890, 0.950),
     _row("night", 40, "ADDS", "M", "dT(n)", "ResNet18", 0.233, 2.344, 6.859, 0.270, 0.631, 0.908, 0.962),
     _row("night", 40, "PromptMono (Ours)", "M", "dT(n)", "ResNet18", 0.206, 2.057, 6.497, 0.246, 0.736, 0.917, 0.966),
-    # Night, 60 m (lines 448-465)
+    # Night, 60 m
     _row("night", 60, "Monodepth2", "M", "d", "ResNet18", 0.432, 5.366, 11.267, 0.463, 0.361, 0.653, 0.839),
     _row("night", 60, "Monodepth2", "M", "n", "ResNet18", 0.580, 21.446, 12.771, 0.521, 0.552, 0.840, 0.920),
     _row("night", 60, "Monodepth2+CycleGAN", "M", "d", "ResNet18", 0.244, 3.202, 9.427, 0.306, 0.644, 0.872, 0.946),
     _row("night", 60, "ADDS", "M", "dT(n)", "ResNet18", 0.231, 2.674, 8.800, 0.286, 0.620, 0.892, 0.956),
     _row("night", 60, "PromptMono (Ours)", "M", "dT(n)", "ResNet18", 0.209, 2.474, 8.591, 0.265, 0.704, 0.898, 0.962),
-    # Night, 60 m, M* 576x320, ResNet-50 (lines 466-477; the RNW/STEPS protocol)
+    # Night, 60 m, M* 576x320, ResNet-50 (the RNW/STEPS protocol)
     _row("night", 60, "RNW", "M*", "dn", "ResNet50", 0.185, 1.894, 7.319, 0.246, 0.735, 0.910, 0.965),
     _row("night", 60, "STEPS", "M*", "dn", "ResNet50", 0.170, 1.686, 6.797, 0.234, 0.758, 0.923, 0.968),
     _row("night", 60, "PromptMono (Ours)", "M*", "dT(n)", "ResNet50", 0.172, 1.540, 6.567, 0.233, 0.763, 0.924, 0.972),
@@ -74,7 +74,7 @@ def _ns(method: str, frames: str, data: str, *values: float) -> PaperRow:
     return PaperRow(method, frames, data, "ResNet18", dict(zip(keys, values, strict=True)), cap_m=80.0)
 
 
-# Table 2 "Comparison on nuScenes dataset" (paper.tex lines 498-563), 80 m; the paper's text (line 591)
+# Table 2 "Comparison on nuScenes dataset" (docs/reference/paper.md §4.3), 80 m; the paper's text (§4.3.2)
 # says ResNet-18 for every nuScenes row.
 TABLE2: tuple[PaperRow, ...] = (
     _ns("Monodepth2", "M*", "d", 0.137, 6.692, 0.850, 0.283, 9.729, 0.518, 0.173, 7.743, 0.776),
@@ -93,8 +93,8 @@ def _ab(condition: str, method: str, *values: float) -> PaperRow:
                     ABLATION_CAP_M)
 
 
-# Table 3 "Ablation study on the Oxford Robotcar dataset" (paper.tex lines 614-653), 60 m. The paper's
-# header misspells sqRel as "aqRel" (line 623). Baseline = Monodepth2 + md4all's training techniques.
+# Table 3 "Ablation study on the Oxford Robotcar dataset" (docs/reference/paper.md §4.4), 60 m. The paper's
+# header misspells sqRel as "aqRel". Baseline = Monodepth2 + md4all's training techniques.
 TABLE3: tuple[PaperRow, ...] = (
     _ab("day", "Baseline", 0.116, 0.838, 4.857, 0.170, 0.864),
     _ab("day", "w/ L_sd", 0.111, 0.831, 4.829, 0.166, 0.864),
@@ -106,7 +106,7 @@ TABLE3: tuple[PaperRow, ...] = (
     _ab("night", "Full model", 0.209, 2.474, 8.591, 0.265, 0.704),
 )
 
-# Table 4 "Improvements in visual prompt learning for depth" (paper.tex lines 656-689), 60 m.
+# Table 4 "Improvements in visual prompt learning for depth" (docs/reference/paper.md §4.4), 60 m.
 TABLE4: tuple[PaperRow, ...] = (
     _ab("day", "PGM+PIM (PromptIR)", 0.113, 0.831, 4.886, 0.168, 0.863),
     _ab("day", "GCPA (w/o CGPB)", 0.112, 0.787, 4.821, 0.167, 0.871),

@@ -1,4 +1,4 @@
-"""Scoring a learned pose network on the test sequences against the dataset's poses (issue 11).
+"""Scoring a learned pose network on the test sequences against the dataset's poses.
 
 Test chains: the test-split frames of a condition (targets and their neighbours), per sequence in time
 order, cut wherever two frames are more than ``CHAIN_GAP_FACTOR`` times the sequence's shortest frame
@@ -19,8 +19,9 @@ units, so the raw errors above compare units, not motion. Every condition theref
 translation errors of the poses rescaled by it (``aligned_translation_error_m`` / ``_pct`` /
 ``aligned_translation_ratio``): the figures to read for such a model. ``step_correlation`` is the Pearson
 correlation of predicted and true step lengths over the pairs: near 0, the net predicts one mean step
-whatever the speed (what issue 11's runs show), and the per-pair errors follow the speed spread. For a
-metric model the raw ones are the figures, and an alignment scale near 1 confirms the metric scale.
+whatever the speed (what the learned-pose runs of reports/bench_selfsup.md show), and the per-pair errors
+follow the speed spread. For a metric model the raw ones are the figures, and an alignment scale near 1
+confirms the metric scale.
 """
 
 from __future__ import annotations

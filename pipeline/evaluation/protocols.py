@@ -1,11 +1,11 @@
 """Named evaluation presets: which GT pixels count, when the median ratio is taken, how p is clamped.
 
-The published tables do not share one order of operations (``shared/reference/datasets.md`` §1.7, §2.5),
+The published tables do not share one order of operations (``docs/reference/datasets.md`` §1.7, §2.5),
 and the order changes the numbers (the ratio is taken over different pixels). Each preset below restates
 one repository's evaluation; none of their code is copied.
 
 ``robotcar_adds`` — ADDS (LINA-lln/ADDS-DepthNet ``evaluate_depth.py``; PaddleVideo ``adds_head.py``;
-datasets.md §1.7), the protocol of paper Table 1's M rows (Monodepth2, ADDS, Ours at 40 / 60 m):
+docs/reference/datasets.md §1.7), the protocol of paper Table 1's M rows (Monodepth2, ADDS, Ours at 40 / 60 m):
 
 1. GT = the 16-bit PNG / 256 cropped like the network input (ADDS: rows 160:800, setting ``M``), full res;
 2. predicted scaled disparity resized to the GT size with cv2 bilinear, depth = 1 / disparity;
@@ -14,7 +14,7 @@ datasets.md §1.7), the protocol of paper Table 1's M rows (Monodepth2, ADDS, Ou
 5. only then keep ``gt <= cap`` (inclusive: ADDS ``mask2 = gt_depth <= 60``; PaddleVideo ``max_gt_depth``).
 
 ``robotcar_rnw`` — RNW / STEPS (w2kun/RNW and ucaszyp/STEPS ``evaluation/eval_robotcar.py``,
-``test_robotcar_disp.py``; datasets.md §1.7), paper Table 1's M* rows (RNW, STEPS, Ours R50 at 60 m):
+``test_robotcar_disp.py``; docs/reference/datasets.md §1.7), paper Table 1's M* rows (RNW, STEPS, Ours R50 at 60 m):
 
 1. GT centre-cropped to 1152x640 (x0 = 64, y0 = 160): the extraction setting ``Mstar``; frames extracted
    with another crop are refused (the numbers would not be comparable);
@@ -23,7 +23,7 @@ datasets.md §1.7), the protocol of paper Table 1's M rows (Monodepth2, ADDS, Ou
 4. pred clipped to ``[1e-5, cap]``.
 
 ``nuscenes_md4all`` — md4all (md4all/md4all ``evaluation/evaluator.py``, ``utils/depth.py``
-``compute_depth_metrics``; datasets.md §2.5), paper Table 2:
+``compute_depth_metrics``; docs/reference/datasets.md §2.5), paper Table 2:
 
 1. GT = the single LIDAR_TOP sweep at the full 1600x900 (no crop);
 2. predicted **depth** bilinearly upsampled to 900x1600 with ``align_corners=True`` (torch);
@@ -53,7 +53,8 @@ ADDS_CLAMP_M = (1e-3, 80.0)
 RNW_MIN_DEPTH_M = 1e-5
 #: md4all config EVALUATION.DEPTH.MIN_DEPTH
 MD4ALL_MIN_DEPTH_M = 0.1
-#: RNW/STEPS centre crop of the undistorted 1280x960 image: [x0, y0, w, h] (datasets.md §1.6, setting Mstar)
+#: RNW/STEPS centre crop of the undistorted 1280x960 image: [x0, y0, w, h]
+#: (docs/reference/datasets.md §1.6, setting Mstar)
 RNW_CROP = (64, 160, 1152, 640)
 #: ADDS crop (setting M)
 ADDS_CROP = (0, 160, 1280, 640)
@@ -70,7 +71,7 @@ class Protocol:
     order: Literal["scale_then_cap", "cap_then_scale"]
     min_depth: float  # GT lower bound (strict) and clamp minimum for cap_then_scale
     resize: Resize
-    source: str  # where it is defined (repository: file; datasets.md section)
+    source: str  # where it is defined (repository: file; docs/reference/datasets.md section)
     crop: Optional[tuple[int, int, int, int]] = None  # the crop of the published protocol
     crop_required: bool = False  # refuse frames extracted with another crop
     clamp: Optional[tuple[float, float]] = None  # scale_then_cap: fixed clamp range (independent of the cap)
@@ -94,17 +95,20 @@ PROTOCOLS: dict[str, Protocol] = {
         Protocol(
             name="robotcar_adds", dataset="robotcar", order="scale_then_cap", min_depth=0.0,
             resize="disparity_bilinear", clamp=ADDS_CLAMP_M, crop=ADDS_CROP,
-            source="ADDS evaluate_depth.py (LINA-lln/ADDS-DepthNet), PaddleVideo adds_head.py; datasets.md §1.7",
+            source="ADDS evaluate_depth.py (LINA-lln/ADDS-DepthNet), PaddleVideo adds_head.py; "
+                   "docs/reference/datasets.md §1.7",
         ),
         Protocol(
             name="robotcar_rnw", dataset="robotcar", order="cap_then_scale", min_depth=RNW_MIN_DEPTH_M,
             resize="nearest", crop=RNW_CROP, crop_required=True,
-            source="RNW / STEPS evaluation/eval_robotcar.py (w2kun/RNW, ucaszyp/STEPS); datasets.md §1.7",
+            source="RNW / STEPS evaluation/eval_robotcar.py (w2kun/RNW, ucaszyp/STEPS); "
+                   "docs/reference/datasets.md §1.7",
         ),
         Protocol(
             name="nuscenes_md4all", dataset="nuscenes", order="cap_then_scale", min_depth=MD4ALL_MIN_DEPTH_M,
             resize="depth_bilinear_aligned",
-            source="md4all evaluation/evaluator.py + utils/depth.py compute_depth_metrics; datasets.md §2.5",
+            source="md4all evaluation/evaluator.py + utils/depth.py compute_depth_metrics; "
+                   "docs/reference/datasets.md §2.5",
         ),
     )
 }

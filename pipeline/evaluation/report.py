@@ -1,15 +1,17 @@
 """Human-readable outputs of an evaluation: the markdown tables, the qualitative figure and the CSVs.
 
-The markdown mirrors paper Table 1 (RobotCar: Day / Night blocks, one group of rows per cap) or Table 2
-(nuScenes: abs_rel / RMSE / delta<1.25 per condition), with the paper's published rows
-(:mod:`pipeline.evaluation.paper`, labelled "paper (real ...)") next to this run's rows (labelled
-"ours (this run, <data>)") so synthetic-world numbers are never mistaken for real ones. Every file is
-written atomically (``pipeline.utils.atomic``).
+The markdown has two parts. "This run": per condition (with its test-set size from the metrics' counts)
+the model's rows and the trivial baselines' in paper Table 1's columns (RobotCar) or Table 2's (nuScenes),
+then the counts, pose and prompt tables. "Paper, real data": the paper's published rows
+(:mod:`pipeline.evaluation.paper`) in tables of their own, so that a figure of this run is never read as a
+row of the paper's table. The header links the qualitative picture and the abs_rel-by-distance CSV. Every
+file is written atomically (``pipeline.utils.atomic``).
 """
 
 from __future__ import annotations
 
 import io
+import os
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -63,12 +65,15 @@ TITLE_HEIGHT_IN = 0.3
 
 
 def train_data_label(meta: dict, dataset: str) -> tuple[str, str]:
-    """``(frames, data)`` in the paper's notation (e.g. ``("M", "dT(n)")``) of a model's meta."""
+    """``(frames, data)`` in the paper's notation (e.g. ``("M", "dT(n)")``) of a model's meta. The data label
+    is that of the dataset the model was trained on (``meta["dataset"]``; ``dataset``, the evaluated one, when
+    the meta does not say): a RobotCar model scored on nuScenes was trained on ``dT(n)``, not ``dT(nr)``."""
     size = tuple(meta.get("size") or ())
     frames = FRAMES_NOTATION.get(size, "x".join(str(v) for v in size) or "?")
     if (meta.get("velocity_weight") or 0) > 0:
         frames += "v"
-    data = DATA_NOTATION.get(dataset, {}).get(meta.get("train_data"), meta.get("train_data") or "–")
+    trained_on = meta.get("dataset") or dataset
+    data = DATA_NOTATION.get(trained_on, {}).get(meta.get("train_data"), meta.get("train_data") or "–")
     return frames, data
 
 
@@ -122,68 +127,74 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 # --------------------------------------------------------------------------------------------------
 
 
-def _ours_rows(result: EvaluationResult, condition: str, cap: float, meta: dict, dataset: str,
-               ours_label: str, metrics: Sequence[str]) -> list[list[str]]:
+def _test_frames(result: EvaluationResult, condition: str) -> int:
+    return int(result.metrics[condition]["counts"]["frames"])
+
+
+def _condition_heading(result: EvaluationResult, condition: str) -> str:
+    """``Night: 20 test frames`` (the condition's own count, from the metrics)."""
+    n = _test_frames(result, condition)
+    return f"{BLOCK_TITLE.get(condition, condition)}: {n} test frame{'' if n == 1 else 's'}"
+
+
+def _this_run_rows(result: EvaluationResult, condition: str, meta: dict, dataset: str,
+                   metrics: Sequence[str]) -> list[list[str]]:
+    """Per cap: the model's row and the trivial baselines' rows of one condition."""
     frames, data = train_data_label(meta, dataset)
-    key = cap_key(cap)
-    rows = [[f"**{method_label(meta)}**", f"{frames} {data}", meta.get("backbone", "?"), key,
-             *(_fmt_ci(result.metrics, condition, key, m) for m in metrics), ours_label]]
-    for name, block in result.baselines.items():
-        rows.append([baseline_title(name, block, dataset), "–", "–", key,
-                     *(_fmt_ci(block, condition, key, m) for m in metrics), ours_label])
+    rows = []
+    for cap in result.caps:
+        key = cap_key(cap)
+        rows.append([f"**{method_label(meta)}**", f"{frames} {data}", meta.get("backbone", "?"), key,
+                     *(_fmt_ci(result.metrics, condition, key, m) for m in metrics)])
+        rows += [[baseline_title(name, block, dataset), "–", "–", key, *(_fmt_ci(block, condition, key, m)
+                                                                       for m in metrics)]
+                 for name, block in result.baselines.items()]
     return rows
 
 
-def _robotcar_tables(result: EvaluationResult, meta: dict, ours_label: str) -> list[str]:
-    header = ["Method", "Train data", "Backbone", "Max depth", *(COLUMN_TITLE[m] for m in METRIC_NAMES), "Source"]
+def _robotcar_this_run(result: EvaluationResult, meta: dict) -> list[str]:
+    header = ["Method", "Train data", "Backbone", "Max depth", *(COLUMN_TITLE[m] for m in METRIC_NAMES)]
     lines: list[str] = []
     for condition in result.conditions:
-        rows = []
-        caps = sorted(set(result.caps) | {r.cap_m for r in TABLE1 if r.condition == condition})
-        for cap in caps:
-            rows += [[r.method, f"{r.frames} {r.data}", r.backbone, cap_key(cap),
-                      *(_fmt(r.values[m]) for m in METRIC_NAMES), PAPER_LABEL["robotcar"]]
-                     for r in TABLE1 if r.condition == condition and r.cap_m == cap]
-            if cap in result.caps:
-                rows += _ours_rows(result, condition, cap, meta, "robotcar", ours_label, METRIC_NAMES)
-        lines += [f"## {BLOCK_TITLE.get(condition, condition)}", "", *_table(header, rows), ""]
-    lines += _ablation_tables(result, meta, ours_label)
+        rows = _this_run_rows(result, condition, meta, "robotcar", METRIC_NAMES)
+        lines += [f"### {_condition_heading(result, condition)}", "", *_table(header, rows), ""]
     return lines
 
 
-def _ablation_tables(result: EvaluationResult, meta: dict, ours_label: str) -> list[str]:
-    cap = next((c for c in result.caps if c == TABLE3[0].cap_m), None)
-    header = ["Method", *(COLUMN_TITLE[m] for m in ABLATION_METRICS), "Source"]
-    lines = [f"## Paper ablations (Tables 3-4, {cap_key(TABLE3[0].cap_m)})", ""]
-    for condition in result.conditions:
-        rows = [[f"{title}: {r.method}", *(_fmt(r.values[m]) for m in ABLATION_METRICS), PAPER_LABEL["robotcar"]]
-                for title, table in (("Table 3", TABLE3), ("Table 4", TABLE4))
-                for r in table if r.condition == condition]
-        if cap is not None:
-            rows.append([f"**{method_label(meta)}**",
-                         *(_fmt_ci(result.metrics, condition, cap_key(cap), m) for m in ABLATION_METRICS),
-                         ours_label])
-        lines += [f"### {BLOCK_TITLE.get(condition, condition)}", "", *_table(header, rows), ""]
+def _robotcar_paper() -> list[str]:
+    """Paper Table 1 per condition (every published cap) and Tables 3-4 (the ablations' cap)."""
+    header = ["Method", "Train data", "Backbone", "Max depth", *(COLUMN_TITLE[m] for m in METRIC_NAMES)]
+    lines: list[str] = []
+    for condition in dict.fromkeys(r.condition for r in TABLE1):
+        rows = [[r.method, f"{r.frames} {r.data}", r.backbone, cap_key(r.cap_m),
+                 *(_fmt(r.values[m]) for m in METRIC_NAMES)]
+                for r in sorted((r for r in TABLE1 if r.condition == condition), key=lambda r: r.cap_m)]
+        lines += [f"### Table 1, {BLOCK_TITLE.get(condition, condition)}", "", *_table(header, rows), ""]
+    ablation_header = ["Method", *(COLUMN_TITLE[m] for m in ABLATION_METRICS)]
+    for condition in dict.fromkeys(r.condition for r in TABLE3):
+        rows = [[f"{title}: {r.method}", *(_fmt(r.values[m]) for m in ABLATION_METRICS)]
+                for title, table in (("Table 3", TABLE3), ("Table 4", TABLE4)) for r in table
+                if r.condition == condition]
+        lines += [f"### Tables 3-4 ({cap_key(TABLE3[0].cap_m)}, M, ResNet18), {BLOCK_TITLE.get(condition, condition)}",
+                  "", *_table(ablation_header, rows), ""]
     return lines
 
 
-def _nuscenes_tables(result: EvaluationResult, meta: dict, ours_label: str) -> list[str]:
+def _nuscenes_this_run(result: EvaluationResult, meta: dict) -> list[str]:
     conditions = [c for c in TABLE2_CONDITIONS if c in result.conditions]
-    header = ["Method", "Train data", *(f"{BLOCK_TITLE[c]} {COLUMN_TITLE[m]}" for c in conditions
-                                        for m in TABLE2_METRICS), "Source"]
-    rows = [[r.method, f"{r.frames} {r.data}", *(_fmt(r.values[f"{c}/{m}"]) for c in conditions
-                                                for m in TABLE2_METRICS), PAPER_LABEL["nuscenes"]] for r in TABLE2]
+    header = ["Method", "Train data", "Max depth", *(f"{BLOCK_TITLE[c]} {COLUMN_TITLE[m]}" for c in conditions
+                                                     for m in TABLE2_METRICS)]
     frames, data = train_data_label(meta, "nuscenes")
-    lines: list[str] = []
+    rows = []
     for cap in result.caps:
         key = cap_key(cap)
-        ours = [[f"**{method_label(meta)}** ({key})", f"{frames} {data}",
-                 *(_fmt_ci(result.metrics, c, key, m) for c in conditions for m in TABLE2_METRICS), ours_label]]
-        ours += [[f"{baseline_title(n, b, 'nuscenes')} ({key})", "–",
-                  *(_fmt_ci(b, c, key, m) for c in conditions for m in TABLE2_METRICS), ours_label]
+        rows.append([f"**{method_label(meta)}**", f"{frames} {data}", key,
+                     *(_fmt_ci(result.metrics, c, key, m) for c in conditions for m in TABLE2_METRICS)])
+        rows += [[baseline_title(n, b, "nuscenes"), "–", key,
+                  *(_fmt_ci(b, c, key, m) for c in conditions for m in TABLE2_METRICS)]
                  for n, b in result.baselines.items()]
-        rows += ours
-    lines += [f"## Table 2 layout (paper rows at {cap_key(TABLE2[0].cap_m)})", "", *_table(header, rows), ""]
+    sizes = ", ".join(f"{BLOCK_TITLE.get(c, c)} {_test_frames(result, c)}" for c in result.conditions)
+    lines = [f"### Table 2 layout (test frames: {sizes})", "", *_table(header, rows), ""]
     full_header = ["Condition", "Method", "Max depth", *(COLUMN_TITLE[m] for m in METRIC_NAMES)]
     full = []
     for c in result.conditions:
@@ -193,8 +204,16 @@ def _nuscenes_tables(result: EvaluationResult, meta: dict, ours_label: str) -> l
                          *(_fmt_ci(result.metrics, c, key, m) for m in METRIC_NAMES)])
             full += [[BLOCK_TITLE.get(c, c), baseline_title(n, b, "nuscenes"), key,
                       *(_fmt_ci(b, c, key, m) for m in METRIC_NAMES)] for n, b in result.baselines.items()]
-    lines += ["## All seven metrics (this run)", "", *_table(full_header, full), ""]
-    return lines
+    return lines + ["### All seven metrics", "", *_table(full_header, full), ""]
+
+
+def _nuscenes_paper() -> list[str]:
+    """Paper Table 2 (its rows at the 80 m cap)."""
+    header = ["Method", "Train data", *(f"{BLOCK_TITLE[c]} {COLUMN_TITLE[m]}" for c in TABLE2_CONDITIONS
+                                        for m in TABLE2_METRICS)]
+    rows = [[r.method, f"{r.frames} {r.data}", *(_fmt(r.values[f"{c}/{m}"]) for c in TABLE2_CONDITIONS
+                                                for m in TABLE2_METRICS)] for r in TABLE2]
+    return [f"### Table 2 ({cap_key(TABLE2[0].cap_m)})", "", *_table(header, rows), ""]
 
 
 def _counts_table(result: EvaluationResult) -> list[str]:
@@ -207,7 +226,7 @@ def _counts_table(result: EvaluationResult) -> list[str]:
             k = counts[cap_key(cap)]
             rows.append([BLOCK_TITLE.get(c, c), str(counts["frames"]), str(counts["no_gt"]), cap_key(cap),
                          str(k["images"]), str(k["pixels"]), _fmt(k["ratio_median"]), _fmt(k["ratio_std"])])
-    return ["## Counts", "", *_table(header, rows), ""]
+    return ["### Counts", "", *_table(header, rows), ""]
 
 
 def _pose_ci(row: dict, key: str) -> str:
@@ -231,7 +250,7 @@ def _pose_table(result: EvaluationResult) -> list[str]:
                      _pose_ci(r, "aligned_translation_error_pct"), _fmt(r.get("step_correlation")),
                      _fmt(r["translation_cosine"]),
                      _fmt(r["rotation_error_deg"]), ate, str(r["ate_snippet_frames"] or "–")])
-    return ["## Pose (learned pose net vs the dataset poses, consecutive test frames)", "",
+    return ["### Pose (learned pose net vs the dataset poses, consecutive test frames)", "",
             "Raw errors compare the model's units with metres: read them for a metric model (velocity or GT "
             "scale). Aligned: the translations times one least-squares scale per condition (the figures for a "
             "median-scaled model). ATE: Monodepth2's evaluate_pose.py protocol (snippets scale-aligned to the "
@@ -250,7 +269,7 @@ def _prompt_tables(result: EvaluationResult) -> list[str]:
     if not prompt:
         return []
     scale = prompt["scale"]
-    lines = ["## Prompt selection (GCPA, over the test images)", "",
+    lines = ["### Prompt selection (GCPA, over the test images)", "",
              f"Each image mixes the {prompt['prompts']} prompts with softmax weights per head ({prompt['heads']} "
              f"heads); the learnable scale s (the paper's 1/tau) is {_sig(scale['mean'])} (heads "
              f"{_sig(scale['min'])} to {_sig(scale['max'])}), so the logit range is at most 2s. Entropy at its "
@@ -294,10 +313,23 @@ def _prompt_distance_table(prompt: dict) -> list[str]:
     return _table(header, rows)
 
 
-def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, data_label: str) -> str:
+def _links(links: Optional[dict]) -> list[str]:
+    """The header line that links the report's picture and CSV (paths relative to the report)."""
+    if not links:
+        return []
+    return [f"- pictures and plots: [input | prediction | ground truth]({links['qualitative']}) (qualitative rows "
+            f"per condition); [abs_rel by distance]({links['bins']}) (CSV of the largest cap; a DVC plot: "
+            "`dvc plots show`)"]
+
+
+def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, data_label: str,
+                    links: Optional[dict] = None) -> str:
+    """The report: header, "This run" (this run's tables), "Paper, real data" (the published tables).
+    ``links``: ``{"qualitative": path, "bins": path}`` relative to the report, or None."""
     protocol = get_protocol(result.protocol)
     ours_label = f"ours (this run, {data_label})"
     frames, data = train_data_label(model_meta, dataset)
+    sizes = ", ".join(f"{BLOCK_TITLE.get(c, c)} {_test_frames(result, c)}" for c in result.conditions)
     lines = [
         f"# Depth evaluation: {DATASET_TITLE.get(dataset, dataset)}", "",
         f"- model: {method_label(model_meta)} ({model_meta.get('kind')}, {model_meta.get('path')}), "
@@ -306,9 +338,11 @@ def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, da
         f"profile {model_meta.get('profile')}",
         f"- protocol: `{result.protocol}` ({protocol.source}); scaling: {result.scaling}; caps: "
         f"{', '.join(cap_key(c) for c in result.caps)}",
-        f"- rows labelled **{PAPER_LABEL[dataset]}** are the published numbers of the PromptMono paper, measured "
-        f"on the real dataset; rows labelled **{ours_label}** are computed here. Numbers on the synthetic world "
-        "are NOT comparable to the paper's.",
+        f"- test frames per condition: {sizes} ({data_label})",
+        *_links(links),
+        f"- **{ours_label}**: the tables under \"This run\", computed here. **{PAPER_LABEL[dataset]}**: the tables "
+        "under \"Paper, real data\", the PromptMono paper's published numbers, measured on the real dataset. "
+        "Compare the two only when this run's frames are the real test set under the same protocol and setting.",
         "- baselines are always median-scaled (they carry no scale); the model uses the scaling above.",
         *_baseline_notes(result),
         *([f"- `[low, high]` beside a value computed here: its {100 * result.intervals['confidence']:g} % "
@@ -317,11 +351,17 @@ def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, da
           if result.intervals else []), "",
     ]
     lines += [f"> note: {n}" for n in result.notes] + ([""] if result.notes else [])
-    lines += _robotcar_tables(result, model_meta, ours_label) if dataset == "robotcar" else \
-        _nuscenes_tables(result, model_meta, ours_label)
+    lines += ["## This run", ""]
+    lines += _robotcar_this_run(result, model_meta) if dataset == "robotcar" else \
+        _nuscenes_this_run(result, model_meta)
     lines += _counts_table(result)
     lines += _pose_table(result)
     lines += _prompt_tables(result)
+    title = DATASET_TITLE.get(dataset, dataset)
+    lines += [f"## Paper, real data ({title})", "",
+              f"The published numbers of the PromptMono paper, measured on the real {title} test sets; not computed "
+              "here.", ""]
+    lines += _robotcar_paper() if dataset == "robotcar" else _nuscenes_paper()
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -404,9 +444,12 @@ def per_image_table(result: EvaluationResult) -> pd.DataFrame:
 
 def write_report(result: EvaluationResult, dataset: str, model_meta: dict, out_md: str | Path, out_png: str | Path,
                  out_csv: str | Path, data_label: Optional[str] = None) -> None:
-    """Write the markdown report, the qualitative PNG and the per-distance CSV (each atomically)."""
+    """Write the markdown report (linking the PNG and the CSV), the qualitative PNG and the per-distance CSV
+    (each atomically)."""
     label = data_label or f"{dataset} test frames"
-    atomic_write_text(out_md, render_markdown(result, dataset, model_meta, label))
+    links = {name: Path(os.path.relpath(Path(path).absolute(), Path(out_md).absolute().parent)).as_posix()
+             for name, path in (("qualitative", out_png), ("bins", out_csv))}
+    atomic_write_text(out_md, render_markdown(result, dataset, model_meta, label, links))
     atomic_write_bytes(out_png, render_figure(result.samples))
     atomic_write_text(out_csv, bins_table(result).to_csv(index=False, float_format="%.6g"))
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Sequence
+
 METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
 NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "notes", "pose", "intervals", "prompt",
                   "test_time_translation")
@@ -9,6 +11,8 @@ NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "notes", "pose", 
 NO_PROMPT_MODULE = "none (baseline decoder)"
 #: entries of a condition block that are not a cap's metrics
 NOT_CAPS = ("counts", "ci")
+#: what a stage without a figure shows in a table
+NOT_RUN = "not run"
 
 
 def depth_table(name: str, metrics: dict) -> str:
@@ -60,12 +64,101 @@ def stage_timings(lock: dict, read_json) -> list[tuple[str, float | None]]:
     return rows
 
 
-def timings_table(rows: list[tuple[str, float | None]]) -> str:
-    """The `make demo` table of stage wall times (and their sum)."""
-    width = max([len(name) for name, _ in rows] + [len("total (inside the stages)")])
+def timings_table(rows: list[tuple[str, float | None]], not_run: Sequence[str] = ()) -> str:
+    """The `make demo` table of stage wall times (and their sum): ``-`` for a stage without ``stage_seconds``,
+    ``not run`` for the stages of ``not_run`` (in dvc.yaml, not in dvc.lock)."""
+    width = max([len(name) for name, _ in rows] + [len(n) for n in not_run] + [len("total (inside the stages)")])
     lines = [f"{'stage'.ljust(width)}  seconds", f"{'-' * width}  -------"]
     for name, seconds in rows:
         lines.append(f"{name.ljust(width)}  {'-' if seconds is None else f'{seconds:7.1f}'}")
+    lines += [f"{name.ljust(width)}  {NOT_RUN}" for name in not_run]
     total = sum(s for _, s in rows if s is not None)
     lines.append(f"{'total (inside the stages)'.ljust(width)}  {total:7.1f}")
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------------
+# Markdown tables of the other stages' metrics (the README's generated figures, `promptmono readme`)
+# --------------------------------------------------------------------------------------------------
+
+#: the held-out image statistics of metrics/gan/<key>.json shown per GAN (docs/synthetic_world.md defines them)
+GAN_STATISTICS = (("hist_w1", "hist W1"), ("luma_gap", "mean luma gap"), ("saturation_gap", "saturation gap"))
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    """A GitHub markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _before_after(heldout: dict, statistic: str) -> str:
+    """``before → after (floor)`` of one held-out statistic: day-clear vs the real target, translated day vs
+    the real target, and the target's own train images vs its test images."""
+    before, after, floor = (heldout[k][statistic] for k in ("before", "after", "floor"))
+    return f"{before:.3f} → **{after:.3f}** ({floor:.3f})"
+
+
+def gan_table(gans: list[tuple[str, dict | None]]) -> str:
+    """Per GAN ``(key, metrics/gan/<key>.json or None)``: the held-out statistics before → after (floor),
+    the training iterations and the seconds of its training loop and of its whole stage."""
+    header = ["GAN", *(f"{title} before → after (floor)" for _, title in GAN_STATISTICS), "iterations",
+              "train s", "stage s"]
+    rows = []
+    for key, doc in gans:
+        if doc is None:
+            rows.append([key, *([NOT_RUN] * (len(header) - 1))])
+            continue
+        rows.append([key, *(_before_after(doc["heldout"], s) for s, _ in GAN_STATISTICS), str(doc["images_seen"]),
+                     f"{doc['train_seconds']:.1f}", f"{doc['stage_seconds']:.1f}"])
+    return markdown_table(header, rows)
+
+
+def _score_cells(block: dict) -> list[str]:
+    """MAE of identity / histogram match / the GAN and the GAN's and histogram match's skill, one direction."""
+    mae = " / ".join(f"{block[k]['mae']:.3f}" for k in ("identity", "histogram_match", "translator"))
+    skill = block["mae_skill"]
+    return [str(block["frames"]), mae, f"**{skill['translator']:.3f}** ({skill['histogram_match']:.3f})"]
+
+
+def translation_score_table(scores: list[tuple[str, dict | None]]) -> str:
+    """Per GAN ``(key, metrics/gan_score/<key>.json or None)``: the translation score on paired renders, day →
+    target (G_A) and target → day (G_B): MAE of doing nothing / the histogram-match baseline / the GAN, and
+    ``mae_skill`` = 1 - MAE / MAE(identity) of the GAN (of the histogram match)."""
+    header = ["GAN", "frames", "to target: MAE identity / hist. match / GAN", "skill GAN (hist. match)",
+              "frames", "to day: MAE identity / hist. match / GAN", "skill GAN (hist. match)"]
+    rows = []
+    for key, doc in scores:
+        if doc is None:
+            rows.append([key, *([NOT_RUN] * (len(header) - 1))])
+        elif not doc.get("available", False):
+            rows.append([key, *([f"not scored: {doc.get('reason', 'no paired renders')}"] * (len(header) - 1))])
+        else:
+            rows.append([key, *_score_cells(doc["to_target"]), *_score_cells(doc["to_day"])])
+    return markdown_table(header, rows)
+
+
+def step_time_table(record: dict) -> str:
+    """bench/results/train_step_time.json: one training step per input size, baseline vs GCPA (median time,
+    images per second) and their ratio."""
+    by_size: dict[tuple, dict] = {}
+    for r in record["results"]:
+        by_size.setdefault(tuple(r["size"]), {})[r["variant"]] = r
+    rows = []
+    for (w, h), variants in by_size.items():
+        base, gcpa = variants["baseline"], variants["gcpa"]
+        rows.append([f"{w}×{h}", str(record["batch"]),
+                     f"{base['median_s']:.3f} s ({base['images_per_s']:.1f} img/s)",
+                     f"{gcpa['median_s']:.3f} s ({gcpa['images_per_s']:.1f} img/s)",
+                     f"{gcpa['ratio_to_baseline']:.3f}×"])
+    return markdown_table(["input", "batch", "baseline", "GCPA", "ratio"], rows)
+
+
+def gpu_table(record: dict) -> str:
+    """bench/results/gpu_check.json: per variant, images/s, ms per step and peak memory, and the CPU/CUDA parity."""
+    w, h = record["size"]
+    rows = [[r["variant"], f"{w}×{h}", str(record["batch"]), f"{r['images_per_s']:.1f}", f"{r['step_ms']:.1f}",
+             f"{r['peak_memory_gib']:.2f}"] for r in record["throughput"]]
+    parity = record["parity"]
+    return (markdown_table(["variant", "input", "batch", "images/s", "ms per step", "peak memory GiB"], rows)
+            + f"\n\nMeasured on {record['device']} (torch {record['torch']}); CPU vs CUDA parity: disparity max abs "
+            f"difference {parity['disp_max_abs_diff']:.2e}, loss difference {parity['loss_abs_diff']:.2e}.")

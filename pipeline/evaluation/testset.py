@@ -2,7 +2,7 @@
 
 Test frames = manifest rows with ``split == "test"`` and ``role == "target"`` (``pipeline/data/manifest.py``);
 those without ``gt_depth`` are counted and left out. GT is compared at its own resolution, never resized
-(datasets.md §1.7, §2.3):
+(docs/reference/datasets.md §1.7, §2.3):
 
 - RobotCar: the 16-bit PNG of the full undistorted 1280x960 image (``decode_depth_png``) cropped to the
   frames' extraction crop ``setting.crop = [x0, y0, w, h]`` (frames.parquet metadata), i.e. the field of
@@ -12,7 +12,7 @@ those without ``gt_depth`` are counted and left out. GT is compared at its own r
 
 Condition keys of the metrics (:data:`CONDITION_KEYS`): RobotCar ``day-clear`` -> ``day`` and ``night`` ->
 ``night`` (paper Table 1's Day / Night blocks); nuScenes keeps ``day-clear``, ``night``, ``day-rain``
-(Table 2's columns; ``night`` = night-clear + night-rain as in md4all, datasets.md §2.1).
+(Table 2's columns; ``night`` = night-clear + night-rain as in md4all, docs/reference/datasets.md §2.1).
 """
 
 from __future__ import annotations

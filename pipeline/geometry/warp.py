@@ -18,7 +18,8 @@ import contextlib
 import torch
 import torch.nn.functional as F
 
-# Rodrigues: the axis is v / (||v|| + eps) so a zero rotation stays finite (Monodepth2 layers.py, models.md §1.4).
+# Rodrigues: the axis is v / (||v|| + eps) so a zero rotation stays finite (Monodepth2 layers.py,
+# docs/reference/model.md §1.4).
 AXIS_ANGLE_EPS = 1e-7
 # Projection: z is clamped to at least this before the perspective division (Monodepth2's Project3D adds
 # 1e-7 to z; clamping also keeps points at or behind the camera plane finite; they are flagged invalid).
@@ -201,7 +202,7 @@ def warp(
     normalises pixel centres with ``W - 1`` (as Monodepth2's Project3D does), and only align_corners=True
     reads that grid back at the same pixel centres. Monodepth2's trainer calls grid_sample without
     align_corners, which since PyTorch 1.3 defaults to False: a half-pixel (scale-dependent) misregistration
-    with its own Project3D (models.md §1.4); we pass True, which is PyTorch 0.4.1's behaviour.
+    with its own Project3D (docs/reference/model.md §1.4); we pass True, which is PyTorch 0.4.1's behaviour.
     """
     with _no_autocast(source):
         dtype = _dtype(source, depth, t_source_target, k, inv_k)
@@ -211,6 +212,32 @@ def warp(
         inside = (grid.abs() <= 1.0).all(-1).unsqueeze(1)
         valid = (depth > 0) & (z > MIN_VALID_Z) & inside
         return warped, valid
+
+
+def warp_all(
+    sources: torch.Tensor, depths: torch.Tensor, t_source_target: torch.Tensor, k: torch.Tensor, inv_k: torch.Tensor
+) -> torch.Tensor:
+    """Every source warped with every depth map, in one projection and one ``grid_sample`` call.
+
+    ``sources`` ``(N, B, C, H, W)`` with their transforms ``t_source_target`` ``(N, B, 4, 4)``, target depths
+    ``depths`` ``(S, B, 1, H, W)`` (e.g. one per decoder scale, all at the image size), intrinsics ``K`` /
+    ``inv_K`` ``(B, 4, 4)``. Returns ``(S, N, B, C, H, W)``: entry ``[s, n]`` equals
+    ``warp(sources[n], depths[s], t_source_target[n], K, inv_K)[0]`` (the same pixel-centre convention and
+    sampling; no validity mask). Each depth map is back-projected once, not once per source.
+    """
+    with _no_autocast(sources):
+        dtype = _dtype(sources, depths, t_source_target, k, inv_k)
+        n, s, (b, _, h, w), c = sources.shape[0], depths.shape[0], depths.shape[1:], sources.shape[2]
+        points = backproject(depths.reshape(s * b, 1, h, w), inv_k.repeat(s, 1, 1))  # (S*B, 4, HW)
+        projection = (k.to(dtype) @ t_source_target.to(dtype))[..., :3, :]  # (N, B, 3, 4)
+        cam = projection.unsqueeze(0) @ points.reshape(s, 1, b, 4, h * w)  # (S, N, B, 3, HW)
+        pix = cam[..., :2, :] / cam[..., 2:3, :].clamp(min=PROJECTION_EPS)
+        pix = pix.reshape(s * n * b, 2, h, w).permute(0, 2, 3, 1)
+        scale = torch.tensor([w - 1, h - 1], dtype=dtype, device=sources.device)
+        grid = 2.0 * pix / scale - 1.0
+        images = sources.to(dtype).unsqueeze(0).expand(s, n, b, c, h, w).reshape(s * n * b, c, h, w)
+        warped = F.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=True)
+        return warped.reshape(s, n, b, c, h, w)
 
 
 def relative_pose(t_world_target: torch.Tensor, t_world_source: torch.Tensor) -> torch.Tensor:

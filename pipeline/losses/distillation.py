@@ -29,7 +29,7 @@ def self_distillation_loss(
       per-image mean (``d / (mean_{H,W} d + 1e-7)``, the normalisation of the smoothness term). The loss is
       then invariant to a global rescaling of either branch, so it cannot drive the free scale of a
       learned-pose run (Eq. 9 itself grows as 1/D^2 there); with GT poses the scale is fixed and the two
-      read alike up to a per-image factor. It does not by itself stop the learned-pose collapse of issue 11
+      read alike up to a per-image factor. It does not by itself stop the learned-pose collapse
       (reports/bench_selfsup.md, R8: the finest head saturates far instead of near); see
       :mod:`pipeline.train.teacher` for the cause.
     * The easy branch is only a reference: ``disp_easy`` is detached here (and the trainer computes it

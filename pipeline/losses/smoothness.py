@@ -6,7 +6,7 @@ import torch
 
 from pipeline.losses._precision import upcast
 
-# Added to the per-image mean before dividing (Monodepth2's trainer, models.md §1.4).
+# Added to the per-image mean before dividing (Monodepth2's trainer, docs/reference/model.md §1.4).
 MEAN_NORM_EPS = 1e-7
 
 

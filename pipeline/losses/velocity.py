@@ -1,7 +1,7 @@
 """Weak velocity supervision: the predicted translation's length against the measured ego motion.
 
-The paper's "v" rows (weak velocity supervision after PackNet-SfM, as md4all uses it; datasets.md §2.6): the
-pose network's translation between two frames should be as long as the camera's GT displacement between
+The paper's "v" rows (weak velocity supervision after PackNet-SfM, as md4all uses it; docs/reference/datasets.md §2.6):
+the pose network's translation between two frames should be as long as the camera's GT displacement between
 them, which fixes the metric scale.
 """
 

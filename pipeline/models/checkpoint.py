@@ -6,7 +6,7 @@ raises :class:`CheckpointError` naming the file, what went wrong and how to fix 
 
 :func:`load_state` is a strict ``load_state_dict`` with a readable error (missing / unexpected keys and
 shape mismatches). :func:`load_monodepth2_weights` reads a Monodepth2 ``models/weights_<epoch>/`` folder
-(``shared/reference/models.md`` §1.7): bare state dicts ``encoder.pth`` (plus the non-tensor entries
+(``docs/reference/model.md`` §1.7): bare state dicts ``encoder.pth`` (plus the non-tensor entries
 ``height``, ``width``, ``use_stereo``), ``depth.pth``, ``pose_encoder.pth`` and ``pose.pth``.
 """
 
@@ -19,7 +19,7 @@ from typing import Any, Iterable, Mapping, Optional
 import torch
 from torch import nn
 
-#: Monodepth2 checkpoint file names (trainer.save_model; models.md §1.7)
+#: Monodepth2 checkpoint file names (trainer.save_model; docs/reference/model.md §1.7)
 DEPTH_ENCODER_FILE = "encoder.pth"
 DEPTH_DECODER_FILE = "depth.pth"
 POSE_ENCODER_FILE = "pose_encoder.pth"

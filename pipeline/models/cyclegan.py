@@ -1,6 +1,6 @@
 """CycleGAN networks with the original implementation's module layout, so checkpoints interchange.
 
-Architecture facts (``shared/reference/models.md`` §4, read from junyanz/pytorch-CycleGAN-and-pix2pix
+Architecture facts (``docs/reference/model.md`` §4, read from junyanz/pytorch-CycleGAN-and-pix2pix
 ``models/networks.py``; written here from those facts, not copied):
 
 * :class:`ResnetGenerator`: ``model`` is one ``nn.Sequential``: ReflectionPad(3), Conv7x7 (bias),
@@ -36,10 +36,10 @@ from pipeline.models.checkpoint import CheckpointError, load_checkpoint, load_st
 #: downsampling stages of the ResNet generator (fixed in the original: 2, so sizes must divide by 4)
 N_DOWNSAMPLING = 2
 SIZE_MULTIPLE = 2**N_DOWNSAMPLING
-#: LeakyReLU slope and conv kernel of the PatchGAN (models.md §4)
+#: LeakyReLU slope and conv kernel of the PatchGAN (docs/reference/model.md §4)
 LEAKY_SLOPE = 0.2
 D_KERNEL = 4
-#: ``init_type normal`` with ``init_gain 0.02`` (models.md §4)
+#: ``init_type normal`` with ``init_gain 0.02`` (docs/reference/model.md §4)
 INIT_GAIN = 0.02
 #: buffer names that old (track_running_stats=True) checkpoints carry for InstanceNorm layers
 STALE_NORM_BUFFERS = ("running_mean", "running_var", "num_batches_tracked")
@@ -65,7 +65,7 @@ class ResnetBlock(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x + self.conv_block(x)  # no ReLU after the sum (models.md §4)
+        return x + self.conv_block(x)  # no ReLU after the sum (docs/reference/model.md §4)
 
 
 class ResnetGenerator(nn.Module):
@@ -118,7 +118,7 @@ class NLayerDiscriminator(nn.Module):
         mult = 1
         for n in range(1, n_layers + 1):
             prev, mult = mult, min(2**n, 8)
-            stride = 2 if n < n_layers else 1  # the last of these keeps the resolution (models.md §4)
+            stride = 2 if n < n_layers else 1  # the last of these keeps the resolution (docs/reference/model.md §4)
             layers += [
                 nn.Conv2d(ndf * prev, ndf * mult, D_KERNEL, stride=stride, padding=1, bias=True),
                 _norm(ndf * mult),
@@ -132,7 +132,7 @@ class NLayerDiscriminator(nn.Module):
 
 
 def init_weights(net: nn.Module, gain: float = INIT_GAIN) -> nn.Module:
-    """``init_type normal``: conv/linear weights ~ N(0, gain), biases 0 (models.md §4)."""
+    """``init_type normal``: conv/linear weights ~ N(0, gain), biases 0 (docs/reference/model.md §4)."""
     for m in net.modules():
         if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d, nn.Linear)):
             nn.init.normal_(m.weight, 0.0, gain)

@@ -1,6 +1,6 @@
 """The prompting-based depth decoder (paper §3.3.2, Eq. 15): Monodepth2's decoder plus one prompt module.
 
-Layout (``shared/reference/models.md`` §1.2, Monodepth2 networks/depth_decoder.py and layers.py; written from
+Layout (``docs/reference/model.md`` §1.2, Monodepth2 networks/depth_decoder.py and layers.py; written from
 those facts): ``num_ch_dec = [16, 32, 64, 128, 256]``; for i = 4..0: x = ConvBlock(upconv, i, 0)(x); x = up(x);
 x = cat([x, f_{i-1}]) for i > 0; x = ConvBlock(upconv, i, 1)(x); disp_i = sigmoid(Conv3x3(dispconv, i)(x)) for
 i in ``scales``. ``ConvBlock`` = Conv3x3 + ELU and ``Conv3x3`` = ReflectionPad2d(1) + Conv2d(3x3, bias).
@@ -74,7 +74,7 @@ def build_prompt_module(kind: Optional[str], channels: int, cfg: ModelConfig) ->
 
 
 def init_disparity_bias(min_depth: float, max_depth: float, depth: float) -> float:
-    """The pre-sigmoid value whose disparity maps to ``depth`` through disp_to_depth (models.md §1.4).
+    """The pre-sigmoid value whose disparity maps to ``depth`` through disp_to_depth (docs/reference/model.md §1.4).
 
     scaled = 1/max + (1/min - 1/max) * disp = 1/depth  =>  disp = (1/depth - 1/max) / (1/min - 1/max).
     """

@@ -1,4 +1,4 @@
-"""The Monodepth2 ResNet encoder (depth: one image; pose: two stacked frames), ``shared/reference/models.md`` §1.1.
+"""The Monodepth2 ResNet encoder (depth: one image; pose: two stacked frames), ``docs/reference/model.md`` §1.1.
 
 The ResNet sits under ``encoder`` so state-dict keys read ``encoder.conv1.weight`` etc., as in a Monodepth2
 ``encoder.pth`` / ``pose_encoder.pth``. The forward pass returns five features, f0 at 1/2 of the input (after

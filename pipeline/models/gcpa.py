@@ -7,8 +7,8 @@ Inputs: the image feature F (B, C, H, W) and the learnable prompts P (C, N, Hp, 
 (choices it leaves open are marked *):
 
 * P is an ``nn.Parameter`` of shape (1, C, N, Hp, Wp), initialised uniform in [0, 1) (*; ``torch.rand``, as
-  PromptIR's PromptGenBlock, models.md §3). At forward it is resized bilinearly (align_corners=False) to the
-  feature's H, W (*; the paper stores P at the feature size; resizing lets any input resolution run) and
+  PromptIR's PromptGenBlock, docs/reference/model.md §3). At forward it is resized bilinearly (align_corners=False) to
+  the feature's H, W (*; the paper stores P at the feature size; resizing lets any input resolution run) and
   broadcast over the batch.
 * CGPB (Eq. 11): P~ = Conv1x1x1(IN(DWConv1x3x3(P))) * sigmoid(Conv1x1x1(F)) + P; the gate is F seen as a
   (B, C, 1, H, W) volume, broadcast over the N prompts. IN has no affine parameters (*).
@@ -21,10 +21,11 @@ Inputs: the image feature F (B, C, H, W) and the learnable prompts P (C, N, Hp, 
   then a 1x1 projection and the residual F: F~ = Conv1x1(...) + F.
 * Eq. 13 F^ = GDFN(F~) is read as Restormer's pre-norm residual F^ = F~ + GDFN(LN(F~)) (*; Fig. 3 shows the
   GDFN of Restormer's transformer block, whose output is added back).
-* Convs have no bias, LayerNorms are Restormer's ``WithBias`` variant (*, Restormer defaults, models.md §2).
+* Convs have no bias, LayerNorms are Restormer's ``WithBias`` variant (*, Restormer defaults, docs/reference/model.md
+  §2).
 
-Parameter count (models.md §5) at C=256, e=2.66, k=8: N C Hp Wp + 6C^2 + 42C + k + 3hC + 18h with h = int(eC);
-N=5 with 8x16 prompts: 1,102,296 (N=3: 1,036,760; without CGPB: 968,920).
+Parameter count (docs/reference/model.md §5) at C=256, e=2.66, k=8: N C Hp Wp + 6C^2 + 42C + k + 3hC + 18h with
+h = int(eC); N=5 with 8x16 prompts: 1,102,296 (N=3: 1,036,760; without CGPB: 968,920).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from torch import nn
 
 from pipeline.config.model import ModelConfig
 
-#: Restormer LayerNorm epsilon (models.md §2)
+#: Restormer LayerNorm epsilon (docs/reference/model.md §2)
 LN_EPS = 1e-5
 #: depth-wise kernel of the 2-D (3x3) and 3-D (1x3x3) convs (Eq. 10-11)
 DW_KERNEL = 3
@@ -65,7 +66,7 @@ def count(module: nn.Module | None) -> int:
 class LayerNorm2d(nn.Module):
     """Restormer's ``WithBias`` LayerNorm over channels at each position of a (B, C, ...) tensor (4-D or 5-D).
 
-    (x - mean_C) / sqrt(var_C + eps) * w + b, variance with ``unbiased=False``, eps 1e-5 (models.md §2).
+    (x - mean_C) / sqrt(var_C + eps) * w + b, variance with ``unbiased=False``, eps 1e-5 (docs/reference/model.md §2).
     """
 
     def __init__(self, channels: int, eps: float = LN_EPS) -> None:
@@ -179,7 +180,7 @@ class GCPA(nn.Module):
         return x + self.ffn(self.norm_ffn(x))  # Eq. 13 (pre-norm residual)
 
     def parameter_breakdown(self) -> dict[str, int]:
-        """Parameters per part (models.md §5 table)."""
+        """Parameters per part (docs/reference/model.md §5 table)."""
         return {
             "prompts": self.prompts.numel(),
             "cgpb": count(self.cgpb),

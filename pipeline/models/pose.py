@@ -1,4 +1,4 @@
-"""Monodepth2's pose network (``separate_resnet``, ``pairs`` input), ``shared/reference/models.md`` §1.3.
+"""Monodepth2's pose network (``separate_resnet``, ``pairs`` input), ``docs/reference/model.md`` §1.3.
 
 :class:`PoseNet` stacks two frames on the channel axis, encodes them with a 6-channel ResNet (``encoder``,
 keys as ``pose_encoder.pth``) and :class:`PoseDecoder` (``decoder``, keys ``net.0..3`` as ``pose.pth``) regresses

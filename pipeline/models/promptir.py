@@ -1,6 +1,6 @@
 """The PromptIR prompt module (PGM + PIM), the paper's Table 4 row 1 alternative to GCPA.
 
-Facts from ``shared/reference/models.md`` §2 (Restormer) and §3 (PromptIR ``net/model.py``), written here
+Facts from ``docs/reference/model.md`` §2 (Restormer) and §3 (PromptIR ``net/model.py``), written here
 from those facts:
 
 * :class:`MDTA`: Restormer's multi-Dconv head "transposed" attention: 1x1 conv C->3C, depth-wise 3x3, split
@@ -11,7 +11,8 @@ from those facts:
   softmax(Linear(mean_HW x)), resized bilinearly to the feature size, then a 3x3 conv.
 * :class:`PGMPIM`: PGM on the feature, PIM = cat([F, prompt]) -> TransformerBlock(C + C_p) -> 1x1 conv back to
   C (no residual around it, as PromptIR's decoder). With C = 256, C_p = 64, 5 prompts of 32x32 and 8 heads:
-  **1,699,555** parameters (models.md §5). The paper's Table 4 does not give the heads: ``model.heads`` is used.
+  **1,699,555** parameters (docs/reference/model.md §5). The paper's Table 4 does not give the heads: ``model.heads`` is
+  used.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """ResNet-18 / ResNet-50 with torchvision's attribute names, so ImageNet and Monodepth2 weights load as they are.
 
-Layout (``shared/reference/models.md`` §1.1, from torchvision/models/resnet.py; written from those facts):
+Layout (``docs/reference/model.md`` §1.1, from torchvision/models/resnet.py; written from those facts):
 ``conv1`` (7x7, stride 2, padding 3, no bias) -> ``bn1`` -> ``relu`` -> ``maxpool`` (3, stride 2, padding 1) ->
 ``layer1..layer4`` -> ``avgpool`` -> ``fc`` (1000 ImageNet classes). ``fc`` is never used by the depth and pose
 encoders but is kept so that state-dict keys match (ResNet-18 = 11,689,512 parameters with it).
@@ -141,7 +141,7 @@ def load_imagenet_weights(resnet: ResNet, path: str | Path, num_input_images: in
 
     For ``num_input_images > 1`` the file's ``conv1.weight`` (64, 3, 7, 7) is concatenated ``num_input_images``
     times along the input channels and divided by ``num_input_images`` (Monodepth2's multi-image encoder,
-    models.md §1.1), so a stack of identical frames gives the ImageNet response.
+    docs/reference/model.md §1.1), so a stack of identical frames gives the ImageNet response.
     """
     if resnet.in_channels != RGB * num_input_images:
         raise ValueError(

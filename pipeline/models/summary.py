@@ -1,6 +1,6 @@
 """Parameter counts of the configured networks (what ``promptmono summary`` prints).
 
-ResNet counts include the unused 1000-way ``fc`` (kept for key compatibility, as models.md's totals do);
+ResNet counts include the unused 1000-way ``fc`` (kept for key compatibility, as docs/reference/model.md's totals do);
 ``encoder_without_fc`` leaves it out. ``total`` adds the pose network only when it is learned
 (``pose.source: learned``); with dataset poses it is not built for training.
 """

@@ -1,4 +1,5 @@
-"""Cross-check a written synthetic nuScenes tree with the OFFICIAL devkit (formats.md B2, B5, B6, C2.6).
+"""Cross-check a written synthetic nuScenes tree with the OFFICIAL devkit (docs/reference/raw_formats.md §B2, B5, B6,
+C2.6).
 
 ``devkit_projection_check`` loads the tree with ``nuscenes.nuscenes.NuScenes``, projects every sample's
 LIDAR_TOP keyframe into its CAM_FRONT keyframe with ``NuScenesExplorer.map_pointcloud_to_image`` (the
@@ -51,7 +52,7 @@ def _quiet(fn, *args, **kwargs):
 
 
 def missing_files(nusc) -> list[str]:
-    """The check of DK ``tests/assert_download.py::verify_setup`` (B2), listing every missing file:
+    """The check of the devkit's ``nuscenes/tests/assert_download.py::verify_setup`` (B2), listing every missing file:
     each sample_data ``filename`` and each map ``filename`` must exist under the dataroot."""
     paths = [sd["filename"] for sd in nusc.sample_data] + [m["filename"] for m in nusc.map]
     return [p for p in paths if not os.path.exists(os.path.join(nusc.dataroot, p))]

@@ -1,6 +1,6 @@
 """nuScenes (devkit 1.2.0) raw-format writer for the synthetic driving world.
 
-The authority for every rule here is ``/work/shared/reference/formats.md`` Part B (the format) and
+The authority for every rule here is ``docs/reference/raw_formats.md`` Part B (the format) and
 Part C2 (the writer checklist); section numbers (B1..B8, C2.n) are cited in the docstrings.
 
 What gets written under ``root`` (B1):
@@ -292,7 +292,7 @@ def ego_pose_to_record(t_global_ego: np.ndarray) -> tuple[list[float], list[floa
     """ego -> global pose as ``(translation, rotation)``; z must be 0 and is written as exactly 0.0 (B3)."""
     translation, rotation = rigid_to_record(t_global_ego, "T_global_ego")
     if abs(translation[2]) > POSE_Z_TOLERANCE_M:
-        raise ValueError(f"ego_pose z must be 0 (formats.md B3), got {translation[2]}")
+        raise ValueError(f"ego_pose z must be 0 (docs/reference/raw_formats.md §B3), got {translation[2]}")
     translation[2] = 0.0
     return translation, rotation
 
@@ -425,7 +425,7 @@ class SceneSpec:
         object.__setattr__(self, "camera_timestamps_us", tuple(int(t) for t in self.camera_timestamps_us))
         object.__setattr__(self, "lidar_timestamps_us", tuple(int(t) for t in self.lidar_timestamps_us))
         if is_can_bus_blacklisted(self.name):  # also checks the name pattern
-            raise ValueError(f"{self.name} is on the CAN-bus blacklist (formats.md B8)")
+            raise ValueError(f"{self.name} is on the CAN-bus blacklist (docs/reference/raw_formats.md §B8)")
         if self.split not in SPLITS:
             raise ValueError(f"split must be one of {SPLITS}, got {self.split!r}")
         if self.condition not in CONDITIONS:
@@ -575,7 +575,8 @@ class NuScenesWriter:
         if spec.name in self._scenes:
             raise ValueError(f"scene {spec.name} already added")
         if not self.version.endswith("trainval"):
-            raise ValueError("train/val scene names need a version ending in 'trainval' (formats.md B2, B6)")
+            raise ValueError("train/val scene names need a version ending in 'trainval' "
+                             "(docs/reference/raw_formats.md §B2, B6)")
         if spec.name not in official_split_scenes()[spec.split]:
             raise ValueError(f"{spec.name} is not in the official {spec.split!r} split (B6)")
         plan = make_scene_plan(spec)

@@ -2,7 +2,7 @@
 
 A translator sees a paired render (:mod:`.paired`) as it sees a real input:
 
-* RobotCar: the raw GBRG mosaic the writer would store -> :func:`pipeline.data.robotcar.extract.process_mosaic`
+* RobotCar: the raw GBRG mosaic the writer would store -> :func:`pipeline.data.robotcar.image_processing.process_mosaic`
   (demosaic, LUT undistortion from the tree's camera model, the setting's crop and resize) -> the
   extractor's PNG;
 * nuScenes: the 8-bit image -> the writer's JPEG (:func:`nuscenes_format.encode_jpeg`) -> decoded ->
@@ -24,8 +24,9 @@ import numpy as np
 from pipeline.config import CropSetting
 from pipeline.data import paired_renders
 from pipeline.data.nuscenes import extract as ns_extract
-from pipeline.data.robotcar import extract as rc_extract
+from pipeline.data.robotcar import image_processing as rc_images
 from pipeline.data.robotcar import raw as rc_raw
+from pipeline.data.robotcar.inputs import MODELS_DIR as RC_MODELS_DIR
 from pipeline.data.robotcar.intrinsics import UNDISTORTED_HEIGHT, UNDISTORTED_WIDTH
 from pipeline.synthetic import nuscenes_format as nf
 from pipeline.synthetic import robotcar_writer
@@ -39,16 +40,16 @@ IMAGE_EXT = {"robotcar": ".png", "nuscenes": ns_extract.IMAGE_EXT}
 # --------------------------------------------------------------------------------------------------
 
 
-def robotcar_crop_maps(raw_root: Path, setting: CropSetting) -> rc_extract.CropMaps:
+def robotcar_crop_maps(raw_root: Path, setting: CropSetting) -> rc_images.CropMaps:
     """The extraction's crop maps from a RobotCar raw tree's camera model and LUT."""
-    model = rc_raw.read_camera_model(raw_root / rc_extract.MODELS_DIR)
+    model = rc_raw.read_camera_model(raw_root / RC_MODELS_DIR)
     map_x, map_y = rc_raw.read_distortion_lut(model.lut_path, UNDISTORTED_WIDTH, UNDISTORTED_HEIGHT)
-    return rc_extract.crop_maps(map_x, map_y, setting, exact=rc_extract.EXACT_RESAMPLING)
+    return rc_images.crop_maps(map_x, map_y, setting, exact=rc_images.EXACT_RESAMPLING)
 
 
-def robotcar_processed(rendered: Rendered, maps: rc_extract.CropMaps) -> bytes:
+def robotcar_processed(rendered: Rendered, maps: rc_images.CropMaps) -> bytes:
     """The extractor's PNG of a rendered RobotCar frame."""
-    return rc_extract.encode_png(rc_extract.process_mosaic(rendered.mosaic, maps))
+    return rc_images.encode_png(rc_images.process_mosaic(rendered.mosaic, maps))
 
 
 def nuscenes_processed(rendered: Rendered, size: tuple[int, int]) -> bytes:

@@ -1,10 +1,10 @@
 """Writer primitives that lay synthetic data out in the raw Oxford RobotCar formats.
 
-The authority is ``/work/shared/reference/formats.md`` Part A and the writer checklist C1 (cited as
-"formats.md A<n>" / "C1.<n>"). Every function is pure apart from the file it writes, and the bytes written
-are a deterministic function of the arguments: floats are written with ``repr`` (the shortest string that
-reads back to the same float64, identical on every IEEE-754 platform), binaries are little-endian, PNGs use
-a fixed compression level. Nothing is copied from the RobotCar SDK.
+The authority is ``docs/reference/raw_formats.md`` Part A and its writer checklist C1 (sections cited as
+"§A<n>" / "C1.<n>"). Every function is pure apart from the file it writes, and the bytes written are a
+deterministic function of the arguments: floats are written with ``repr`` (the shortest string that reads back
+to the same float64, identical on every IEEE-754 platform), binaries are little-endian, PNGs use a fixed
+compression level. Nothing is copied from the RobotCar SDK.
 
 The readers in :mod:`pipeline.data.robotcar.raw` read everything written here back exactly.
 """
@@ -25,7 +25,7 @@ from pipeline.geometry.transforms import se3_inverse, xyzrpy_from_se3
 PathLike = str | os.PathLike
 
 # ---------------------------------------------------------------------------------------------------------
-# Official constants (formats.md A4, A5, A6, A7)
+# Official constants (docs/reference/raw_formats.md §A4, A5, A6, A7)
 # ---------------------------------------------------------------------------------------------------------
 
 #: Stereo (Bumblebee XB3) frame size, pixels (A4).
@@ -114,7 +114,7 @@ def _check_timestamps(timestamps_us: np.ndarray, what: str = "timestamps") -> np
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Lens distortion (formats.md A5, C1.3-4)
+# Lens distortion (docs/reference/raw_formats.md §A5, C1.3-4)
 # ---------------------------------------------------------------------------------------------------------
 
 
@@ -126,8 +126,8 @@ def radial_distortion_lut(
     For every **undistorted** pixel (row, col) (integer indices = pixel centres, 0-based, the same frame
     as ``cx, cy``): ``x_u = (col - cx) / fx``, ``y_u = (row - cy) / fy``, ``r^2 = x_u^2 + y_u^2``,
     ``x_d = x_u (1 + k1 r^2 + k2 r^4)`` (same for y), and ``u = fx x_d + cx``, ``v = fy y_d + cy`` is the
-    0-based position to sample in the **distorted** raw image (formats.md A5). Barrel distortion: k1 < 0.
-    The raw and undistorted images share the intrinsics.
+    0-based position to sample in the **distorted** raw image (docs/reference/raw_formats.md §A5). Barrel
+    distortion: k1 < 0. The raw and undistorted images share the intrinsics.
     """
     rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
     x_u = (cols - cx) / fx
@@ -139,7 +139,8 @@ def radial_distortion_lut(
 
 def write_distortion_lut(path: PathLike, u: np.ndarray, v: np.ndarray) -> Path:
     """Write ``<name>_distortion_lut.bin``: little-endian float64, all H*W u values then all H*W v values,
-    row-major over the undistorted pixels (formats.md A5). ``u = col, v = row`` is the identity LUT."""
+    row-major over the undistorted pixels (docs/reference/raw_formats.md §A5). ``u = col, v = row`` is the identity
+    LUT."""
     u = np.asarray(u, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
     if u.ndim != 2 or u.shape != v.shape:
@@ -248,14 +249,14 @@ def distort_canvas(canvas_rgb: np.ndarray, maps: InverseDistortionMaps) -> np.nd
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Images (formats.md A4, C1.3)
+# Images (docs/reference/raw_formats.md §A4, C1.3)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def mosaic_gbrg(rgb: np.ndarray) -> np.ndarray:
     """Sample an RGB ``(H, W, 3)`` uint8 image with the stereo GBRG Bayer pattern -> ``(H, W)`` uint8.
 
-    formats.md A4: row 0 = G B G B ..., row 1 = R G R G ... (even rows: G at even columns, B at odd;
+    docs/reference/raw_formats.md §A4: row 0 = G B G B ..., row 1 = R G R G ... (even rows: G at even columns, B at odd;
     odd rows: R at even columns, G at odd).
     """
     rgb = np.asarray(rgb)
@@ -270,8 +271,8 @@ def mosaic_gbrg(rgb: np.ndarray) -> np.ndarray:
 
 
 def write_stereo_png(path: PathLike, mosaic: np.ndarray) -> Path:
-    """Write an 8-bit single-channel PNG (the raw Bayer frame, formats.md A4) with a fixed compression
-    level, so the bytes depend only on the pixels (and the bundled libpng/zlib)."""
+    """Write an 8-bit single-channel PNG (the raw Bayer frame, docs/reference/raw_formats.md §A4) with a fixed
+    compression level, so the bytes depend only on the pixels (and the bundled libpng/zlib)."""
     mosaic = np.asarray(mosaic)
     if mosaic.dtype != np.uint8 or mosaic.ndim != 2:
         raise ValueError(f"expected a uint8 HxW mosaic, got {mosaic.dtype} {mosaic.shape}")
@@ -282,13 +283,13 @@ def write_stereo_png(path: PathLike, mosaic: np.ndarray) -> Path:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Text files (formats.md A2, A5, A6)
+# Text files (docs/reference/raw_formats.md §A2, A5, A6)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def write_timestamps(path: PathLike, timestamps_us: np.ndarray, chunks: np.ndarray) -> Path:
     """Write a ``*.timestamps`` file: ``"<timestamp_us> <chunk>\\n"`` per frame, one space, no header,
-    strictly ascending timestamps, chunks >= 1 and non-decreasing (formats.md A2, C1.2)."""
+    strictly ascending timestamps, chunks >= 1 and non-decreasing (docs/reference/raw_formats.md §A2, C1.2)."""
     t = _check_timestamps(timestamps_us)
     c = np.asarray(chunks)
     if c.shape != t.shape or not np.issubdtype(c.dtype, np.integer):
@@ -303,7 +304,8 @@ def write_timestamps(path: PathLike, timestamps_us: np.ndarray, chunks: np.ndarr
 
 def write_camera_model(models_dir: PathLike, name: str, fx: float, fy: float, cx: float, cy: float) -> Path:
     """Write ``<models_dir>/<name>.txt``: exactly 5 lines, ``fx fy cx cy`` then the 4 rows of
-    :data:`G_CAMERA_IMAGE_STEREO`, single spaces, no newline after the last line (formats.md A5, C1.4)."""
+    :data:`G_CAMERA_IMAGE_STEREO`, single spaces, no newline after the last line (docs/reference/raw_formats.md §A5,
+    C1.4)."""
     lines = [" ".join(_fmt(x) for x in (fx, fy, cx, cy))]
     lines += [" ".join(_fmt(x) for x in row) for row in G_CAMERA_IMAGE_STEREO]
     return _write_bytes(Path(models_dir) / f"{name}.txt", "\n".join(lines).encode("ascii"))
@@ -311,12 +313,12 @@ def write_camera_model(models_dir: PathLike, name: str, fx: float, fy: float, cx
 
 def write_extrinsics(path: PathLike, x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> Path:
     """Write ``extrinsics/<sensor>.txt``: one line ``x y z roll pitch yaw`` with single spaces and a final
-    newline (metres, radians; sensor -> vehicle for lasers and INS, formats.md A6, C1.5)."""
+    newline (metres, radians; sensor -> vehicle for lasers and INS, docs/reference/raw_formats.md §A6, C1.5)."""
     return _write_bytes(path, (" ".join(_fmt(a) for a in (x, y, z, roll, pitch, yaw)) + "\n").encode("ascii"))
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Laser scans (formats.md A7, C1.6)
+# Laser scans (docs/reference/raw_formats.md §A7, C1.6)
 # ---------------------------------------------------------------------------------------------------------
 
 
@@ -324,8 +326,8 @@ def lms151_beam_directions() -> np.ndarray:
     """Unit beam directions ``(541, 3)`` of an LMS-151 in its own frame.
 
     The beams lie in the laser x-y plane (z = 0), beam k at angle ``-135 + 0.5 k`` degrees from the laser
-    x axis towards +y, so beam 270 points along +x. formats.md A7 gives the 270 degree field of view and
-    0.5 degree resolution; the beam order and zero direction are a design choice (INF).
+    x axis towards +y, so beam 270 points along +x. docs/reference/raw_formats.md §A7 gives the 270 degree field of view
+    and 0.5 degree resolution; the beam order and zero direction are a design choice (INF).
     """
     angles = np.deg2rad(-LMS151_FOV_DEG / 2.0 + LMS151_STEP_DEG * np.arange(LMS151_NUM_BEAMS))
     return np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
@@ -333,8 +335,8 @@ def lms151_beam_directions() -> np.ndarray:
 
 def write_lms_scan(path: PathLike, points_xyR: np.ndarray) -> Path:
     """Write an LMS ``<t>.bin``: little-endian float64, interleaved ``(x, y, reflectance)`` per point in
-    the scan plane of the laser frame (formats.md A7, C1.6). At least one point (the reader rejects empty
-    files as truncated)."""
+    the scan plane of the laser frame (docs/reference/raw_formats.md §A7, C1.6). At least one point (the reader rejects
+    empty files as truncated)."""
     pts = np.asarray(points_xyR, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] == 0:
         raise ValueError(f"expected a non-empty (N, 3) array of x, y, reflectance, got {pts.shape}")
@@ -344,12 +346,12 @@ def write_lms_scan(path: PathLike, points_xyR: np.ndarray) -> Path:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Pose files (formats.md A8, C1.7)
+# Pose files (docs/reference/raw_formats.md §A8, C1.7)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def write_ins(path: PathLike, timestamps: np.ndarray, T_ned_ins: np.ndarray, velocities: np.ndarray) -> Path:
-    """Write ``gps/ins.csv`` with the 15-column header of formats.md A8.
+    """Write ``gps/ins.csv`` with the 15-column header of docs/reference/raw_formats.md §A8.
 
     Row k: ``timestamp, INS_SOLUTION_GOOD, latitude, longitude, altitude, northing, easting, down, 30U,
     velocity_north, velocity_east, velocity_down, roll, pitch, yaw`` where northing/easting/down and
@@ -386,7 +388,8 @@ def write_ins(path: PathLike, timestamps: np.ndarray, T_ned_ins: np.ndarray, vel
 
 
 def write_vo(path: PathLike, timestamps: np.ndarray, T_world_vehicle: np.ndarray) -> Path:
-    """Write ``vo/vo.csv`` (formats.md A8, C1.7) from absolute vehicle poses at consecutive stereo frames.
+    """Write ``vo/vo.csv`` (docs/reference/raw_formats.md §A8, C1.7) from absolute vehicle poses at consecutive stereo
+    frames.
 
     One row per consecutive pair (k-1, k), k = 1..N-1: ``source_timestamp = timestamps[k]`` (newer),
     ``destination_timestamp = timestamps[k-1]``, and ``x y z roll pitch yaw`` of

@@ -9,7 +9,7 @@ start of the route (run i starting ``i * RUN_STAGGER_M`` further along); the las
 ``lidar_margin_s`` before and after its frames.  So the night test frames look at the day test frames'
 streets from other poses, with other cars.
 
-Layout written under ``<out>/robotcar/`` (formats.md Part A):
+Layout written under ``<out>/robotcar/`` (docs/reference/raw_formats.md Part A):
 ``<run>/stereo/left/<t>.png`` (8-bit GBRG mosaics, distorted), ``<run>/stereo.timestamps``,
 ``<run>/lms_front/<t>.bin``, ``<run>/lms_front.timestamps``, ``<run>/gps/ins.csv``, ``<run>/vo/vo.csv``,
 ``models/stereo_wide_left.txt`` + LUT, ``extrinsics/{stereo,lms_front,ins}.txt``; ground truth beside

@@ -3,7 +3,7 @@ from ``(seed, epoch, sample)`` so the data do not depend on worker count or on w
 
 An item is addressed by ``(row, view, epoch)`` (see :mod:`pipeline.train.sampler`). It holds
 
-- ``hard``: the hard target view, jittered (depth-net input, Eq. 4-5),
+- ``hard``: the hard target view, jittered (depth-net input, Eq. 5-6),
 - ``easy_aug``: the easy target, previous, next frames, jittered (pose net and easy depth branch),
 - ``easy``: the same un-jittered (photometric target and sources, Eq. 7-8; smoothness edges),
 - ``K``/``inv_K``: 4x4 intrinsics at the network size, ``T_world_cam``: (3, 4, 4) target/prev/next,

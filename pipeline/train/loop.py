@@ -2,7 +2,7 @@
 
 Schedule (paper §4.2): Adam, ``lr`` for ``epochs - final_epochs`` epochs, then ``lr_final``; the
 scheduler steps at the *end* of an epoch, so the paper's "1e-5 at the last 5 epochs" is exactly 15 + 5
-(Monodepth2's trainer steps at the start and drops one epoch early on PyTorch >= 1.1, models.md §1.5).
+(Monodepth2's trainer steps at the start and drops one epoch early on PyTorch >= 1.1, docs/reference/model.md §1.5).
 
 Determinism: nets are initialised from ``train.seed``; data order, hard views and augmentation are
 functions of ``(seed, epoch, batch/sample)``; the identity-loss noise uses a generator seeded per step.
@@ -17,7 +17,7 @@ import math
 import shutil
 import time
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -46,14 +46,15 @@ from pipeline.train.state import (
 )
 from pipeline.train.step import DIAGNOSTIC_GROUPS, training_losses
 from pipeline.train.teacher import make_teacher, update_teacher
+from pipeline.train.threads import ThreadPolicy
 from pipeline.utils.atomic import atomic_directory, atomic_write_text
 from pipeline.utils.device import resolve_device
-from pipeline.utils.hashing import stable_seed, stable_token
+from pipeline.utils.hashing import sha256_file, stable_seed, stable_token
 
 LIVE_DIR = "dvclive"
 SUMMARY_FILE = "train.json"
 #: summary keys that depend on the run (wall times, where it resumed): in the stage metrics, not in train.json
-RUN_KEYS = ("resumed_from", "train_seconds", "images_per_second", "seconds")
+RUN_KEYS = ("resumed_from", "train_seconds", "images_per_second", "seconds", "threads")
 
 
 #: train.* keys that never change what a run computes (excluded from the resume fingerprint, so a run
@@ -169,6 +170,7 @@ class Progress:
     history: list
     saved_step: int
     resumed: bool
+    threads: dict = field(default_factory=dict)  # {step: intra-op threads from that step on} (train.threads)
 
 
 def run_training(
@@ -213,8 +215,8 @@ def _set_up_processes(params: Params, device_name: str) -> tuple[distributed.Dis
         device = torch.device("cuda", info.local_rank)
         torch.cuda.set_device(device)
     distributed.init(info, device)
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+    if isinstance(cfg.threads, int):
+        torch.set_num_threads(cfg.threads)  # (auto: chosen when the steps start, pipeline/train/threads.py)
     if cfg.deterministic:
         torch.use_deterministic_algorithms(True, warn_only=device.type == "cuda")
     if prof.batch_size % info.world:
@@ -236,9 +238,17 @@ def _load_training_data(params: Params, dataset: str, frames_dir: Path, pairs_pa
     frames_print = frames_meta.get("root_fingerprint") or frames_meta.get("raw_fingerprint")
     fingerprint = stable_token({"params": run_fingerprint_sections(trained_sections(params)), "dataset": dataset,
                                 "frames": frames_print, "pairs": pairs_meta, "samples": table["target_id"].tolist(),
-                                "world": info.world})
+                                "world": info.world} | _starting_weights(params))
     return TrainingData(table, poses, probs, hard, prof.size_of(dataset), n_batches, n_batches * prof.epochs,
                         int(pairs_meta.get("seed", params.pairs.seed)), fingerprint)
+
+
+def _starting_weights(params: Params) -> dict:
+    """The content of the weights file the depth encoder starts from (``model.pretrained``), for the fingerprint:
+    a checkpoint is resumed only by a run that started from the same weights, also when a pretrained encoder
+    was rewritten in place (same path). Empty without one, so scratch runs keep their fingerprint."""
+    path = params.model.pretrained
+    return {"pretrained_sha256": sha256_file(path)} if path and Path(path).is_file() else {}
 
 
 def _build_optimiser(params: Params, depth: DepthNet, pose: PoseNet | None):
@@ -350,8 +360,11 @@ def _train(params, dataset, data: TrainingData, nets: Nets, run: Progress, loade
     if nets.pose_train is not None:
         nets.pose_train.train()
     step = run.start
+    threads = ThreadPolicy(params.train.threads)
+    threads.start(step)
     try:
         for batch in loader:
+            threads.step(step)
             batch = _to_device(batch, device, _channels_last(params, device))
             outs = _apply_step(params, nets, batch, step, info, device, autocast, ckpt_path, run,
                                diagnose=info.is_main and _logged(prof, data, step + 1))
@@ -371,6 +384,7 @@ def _train(params, dataset, data: TrainingData, nets: Nets, run: Progress, loade
     finally:
         if bar is not None:
             bar.close()
+    run.threads = {str(at): n for at, n in threads.history}
     return step, images, time.perf_counter() - t_loop
 
 
@@ -430,7 +444,7 @@ def _summary(params, dataset, data: TrainingData, nets: Nets, run: Progress, ste
         "prompt_module": params.model.prompt_module, "samples": len(data.table), "views": data.probs,
         "size": list(data.size), "steps": step, "resumed_from": run.start, "epochs": prof.epochs,
         "batch_size": prof.batch_size, "processes": info.world, "device": str(device),
-        "amp_bf16": bool(_amp(params, device)),
+        "amp_bf16": bool(_amp(params, device)), "threads": run.threads,
         "loss_first": history[0]["total"] if history else float("nan"),
         "loss_last": history[-1]["total"] if history else float("nan"),
         "train_seconds": round(seconds, 1),

@@ -8,7 +8,7 @@
 - Poses ``T_{t->t'}`` come from the easy target and source frames (§3.2.2): the Monodepth2 pose net on
   the jittered easy frames (pairs in time order; the source-before-target transform is inverted), or
   the dataset's poses when ``pose.source: gt``.
-- Photometric loss (Eq. 7-8 with Eq. 1-2): the un-jittered easy sources are warped into the target
+- Photometric loss (Eq. 7-8 with Eq. 2-3): the un-jittered easy sources are warped into the target
   with the hard-view depth, every scale's disparity upsampled bilinearly to the full input size
   (Monodepth2), per-pixel minimum over sources and auto-masking.
 - L_sd (Eq. 9) between the scaled disparities (1/D) of the hard and easy branch at every scale, for
@@ -16,7 +16,7 @@
   easy target at that scale, weighted lambda_smooth / 2^s (Monodepth2).
 - Eq. 14: ``L = 1/S sum_s (lp L_p^s + lsd L_sd^s + lsmooth L_smooth^s)``, plus the weak velocity term
   ``lv |‖t‖ - v dt|`` once per step when ``loss.velocity_weight > 0`` and the pose is learned, from step
-  ``loss.velocity_start_step`` on (before it the term is logged but not added: issue 11 found that a
+  ``loss.velocity_start_step`` on (before it the term is logged but not added: the learned-pose runs found that a
   term on from step 0 grows ``|t|`` along the untrained net's direction, which then stays ~40° off), its
   weight ramped up linearly over ``loss.velocity_ramp_steps``.
 - With ``diagnose`` (the loop asks on the steps it logs) the prompt selection of the hard pass's GCPA
@@ -35,11 +35,12 @@ import torch.nn.functional as F
 
 from pipeline.config import LossConfig, ModelConfig
 from pipeline.geometry.pose_errors import mean_errors, pose_errors
-from pipeline.geometry.warp import disp_to_depth, relative_pose, transformation_from_parameters, warp
+from pipeline.geometry.warp import disp_to_depth, relative_pose, transformation_from_parameters, warp_all
 from pipeline.losses import (
     edge_aware_smoothness,
-    errors_against,
-    reprojection_loss,
+    local_statistics,
+    photometric_errors,
+    select_reprojection,
     self_distillation_loss,
     velocity_loss,
 )
@@ -100,14 +101,14 @@ def training_losses(
     before this one (schedules the velocity term: ``LossConfig.velocity_weight_at``). ``diagnose``: also log
     the GCPA prompt figures of the hard pass (module docstring)."""
     easy = batch["easy"]
-    target, height, width = easy[:, 0], easy.shape[-2], easy.shape[-1]
+    target = easy[:, 0]
     translated = batch["translated"]
     with recording(depth_net, enabled=diagnose) as prompt_recorder:
         disps = depth_net(batch["hard"])
     use_sd = loss_cfg.sd_weight > 0 and bool(translated.any())
     easy_disps = None
     if use_sd:
-        teacher = easy_net or depth_net
+        teacher = easy_net if easy_net is not None else depth_net
         stats = batch_statistics_only(teacher) if loss_cfg.sd_easy_batchnorm == "batch" else nullcontext(teacher)
         with torch.no_grad(), stats:
             easy_disps = teacher(batch["easy_aug"][:, 0])
@@ -115,19 +116,11 @@ def training_losses(
     logs: dict[str, float] = step_logs(prompt_recorder)
     if pose_source != "gt" and "T_world_cam" in batch:
         logs |= learned_pose_diagnostics(poses, batch["T_world_cam"])
-    sources = [easy[:, s] for s in SOURCES]
-    # the identity errors pe(I_t, I_t') of auto-masking do not depend on depth: once per step, not per scale
-    identity = errors_against(target, sources, loss_cfg.ssim_alpha) if loss_cfg.automask else None
+    photometric = multiscale_photometric(batch, disps, poses, model_cfg, loss_cfg, generator)
     total = torch.zeros((), device=easy.device)
     for s in model_cfg.scales:
         disp = disps[s].float()
-        full = F.interpolate(disp, size=(height, width), mode="bilinear", align_corners=False)
-        _, depth = disp_to_depth(full, model_cfg.min_depth, model_cfg.max_depth)
-        warped = [warp(src, depth, poses[slot], batch["K"], batch["inv_K"])[0] for src, slot in zip(sources, SOURCES)]
-        lp, mask, _ = reprojection_loss(
-            target, warped, sources, loss_cfg.ssim_alpha, automask=loss_cfg.automask,
-            min_reprojection=loss_cfg.min_reprojection, generator=generator, identity_errors=identity,
-        )
+        lp, mask, depth = photometric[s]
         image_s = target if s == 0 else F.interpolate(target, size=disp.shape[-2:], mode="area")
         smooth = edge_aware_smoothness(disp, image_s)
         term = loss_cfg.photometric_weight * lp + loss_cfg.smoothness_weight / (2**s) * smooth
@@ -158,6 +151,44 @@ def training_losses(
     return StepOutput(total, logs, disps[0].detach())
 
 
+def multiscale_photometric(
+    batch: dict, disps: dict, poses: dict[int, torch.Tensor], model_cfg: ModelConfig, loss_cfg: LossConfig,
+    generator: torch.Generator | None,
+) -> dict[int, tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]]:
+    """``{scale: (L_p, automask, full-size depth)}`` of Eq. 8 at every decoder scale (module docstring).
+
+    The values of a per-scale, per-source loop, computed with less work: every scale's upsampled depth and
+    every source go through one :func:`warp_all`; the target's SSIM statistics and the identity errors of
+    auto-masking (neither depends on the depth) are computed once per step, not per scale and source. The
+    SSIM runs scale by scale (the two sources together): one call for all scales would be slower on CPU,
+    its intermediates no longer fitting the cache. The identity noise is drawn scale by scale, in order."""
+    easy, alpha = batch["easy"], loss_cfg.ssim_alpha
+    target, size = easy[:, 0], easy.shape[-2:]
+    sources = torch.stack([easy[:, s] for s in SOURCES])  # (K, B, 3, H, W)
+    reference = local_statistics(target)
+    identity = None
+    if loss_cfg.automask:
+        identity = photometric_errors(sources, target, alpha, reference)[:, :, 0].transpose(0, 1)  # (B, K, H, W)
+    full = torch.stack([_at_size(disps[s].float(), size) for s in model_cfg.scales])  # (S, B, 1, H, W)
+    _, depths = disp_to_depth(full, model_cfg.min_depth, model_cfg.max_depth)
+    transforms = torch.stack([poses[slot] for slot in SOURCES])  # (K, B, 4, 4)
+    warped = warp_all(sources, depths, transforms, batch["K"], batch["inv_K"])  # (S, K, B, 3, H, W)
+    out = {}
+    for s, warped_s, depth in zip(model_cfg.scales, warped.unbind(0), depths.unbind(0)):
+        reprojection = photometric_errors(warped_s, target, alpha, reference)[:, :, 0].transpose(0, 1)
+        lp, mask, _ = select_reprojection(reprojection, identity, loss_cfg.min_reprojection, generator=generator)
+        out[s] = (lp, mask, depth)
+    return out
+
+
+def _at_size(disp: torch.Tensor, size: torch.Size) -> torch.Tensor:
+    """``disp`` upsampled bilinearly to ``size`` (Monodepth2); a map already at that size as it is (the same
+    values: bilinear resampling onto the same grid is the identity)."""
+    if disp.shape[-2:] == size:
+        return disp
+    return F.interpolate(disp, size=tuple(size), mode="bilinear", align_corners=False)
+
+
 def learned_pose_diagnostics(poses: dict[int, torch.Tensor], t_world: torch.Tensor) -> dict[str, float]:
     """Means over the batch's pairs of the learned transforms' errors against the dataset poses (logged to
     dvclive: does pose learn?). Translation errors are in the model's units (metres only with velocity)."""
@@ -168,7 +199,7 @@ def learned_pose_diagnostics(poses: dict[int, torch.Tensor], t_world: torch.Tens
 
 def depth_diagnostics(disp: torch.Tensor, depth: torch.Tensor, automask: torch.Tensor | None) -> dict[str, float]:
     """Scale-0 state of the depth head: median depth, the share of pixels whose sigmoid is saturated at
-    either bound (no gradient: the collapse of issue 11), and the share of pixels the auto-mask keeps."""
+    either bound (no gradient: the learned-pose collapse), and the share of pixels the auto-mask keeps."""
     disp = disp.float()
     out = {
         "depth/median": float(depth.float().median()),

@@ -1,4 +1,4 @@
-"""The network the easy branch of L_sd runs with (paper §3.2.2, Eq. 9; issue 11).
+"""The network the easy branch of L_sd runs with (paper §3.2.2, Eq. 9).
 
 ``loss.sd_teacher: self`` (the paper): the depth network itself, under ``torch.no_grad``. Its target then
 moves with every step taken to approach it: for a linear head ``f(x) = w.x`` and the loss

@@ -1,4 +1,4 @@
-"""CycleGAN training and translation (paper §3.2.1, Eq. 3: I^{d->x} = G^{d->x}(I^d)).
+"""CycleGAN training and translation (paper §3.2.1, Eq. 4: I^{d->x} = G^{d->x}(I^d)).
 
 ``images``: image I/O and tensor conversion; ``domains``: which manifest frames form the two domains and
 which frames a translation must cover; ``pool``/``schedule``: the original's image pool and LR policy;

@@ -1,6 +1,6 @@
 """Image files <-> uint8 RGB arrays <-> network tensors in [-1, 1].
 
-The original normalises with ``ToTensor`` then ``Normalize(0.5, 0.5)`` (models.md §4): ``x / 127.5 - 1``.
+The original normalises with ``ToTensor`` then ``Normalize(0.5, 0.5)`` (docs/reference/model.md §4): ``x / 127.5 - 1``.
 Outputs map back with ``(y + 1) * 127.5``, rounded (the original truncates; rounding is unbiased).
 """
 

@@ -1,4 +1,4 @@
-"""The CycleGAN image pool (Shrivastava et al. 2017; ``util/image_pool.py``, models.md §4).
+"""The CycleGAN image pool (Shrivastava et al. 2017; ``util/image_pool.py``, docs/reference/model.md §4).
 
 The discriminators see a history of generated images instead of only the latest ones: while the pool
 fills, each new image is stored and returned; once full, with probability 1/2 the new image replaces a

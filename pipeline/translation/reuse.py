@@ -1,4 +1,4 @@
-"""Use a CycleGAN trained earlier instead of training one (``translation.reuse``; issue 14, item 3).
+"""Use a CycleGAN trained earlier instead of training one (``translation.reuse``).
 
 DVC cannot freeze one entry of a ``foreach`` stage (``dvc freeze gan_train@robotcar-night`` fails), and the
 GAN stage depends on the extracted frames, so changing the RobotCar crop setting (``-S extract.robotcar.

@@ -1,4 +1,4 @@
-"""The CycleGAN ``linear`` LR policy (``models/networks.py get_scheduler``, models.md §4).
+"""The CycleGAN ``linear`` LR policy (``models/networks.py get_scheduler``, docs/reference/model.md §4).
 
 ``factor(k) = 1 - max(0, k + epoch_count - n_epochs) / (n_epochs_decay + 1)`` for scheduler step ``k``
 (``epoch_count`` = 1). We step it once per finished epoch, as train.py did until 2023, so 1-based

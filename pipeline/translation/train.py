@@ -1,6 +1,6 @@
 """Unpaired CycleGAN training between a dataset's day-clear images and one target condition.
 
-The objective and update order are the original's (``models/cycle_gan_model.py``, models.md §4):
+The objective and update order are the original's (``models/cycle_gan_model.py``, docs/reference/model.md §4):
 
 * ``G_A``: day -> target, judged by ``D_A``; ``G_B``: target -> day, judged by ``D_B``.
 * Generator step (discriminators frozen): ``L_G = GAN(D_A(G_A(a)), 1) + GAN(D_B(G_B(b)), 1)

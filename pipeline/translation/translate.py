@@ -1,4 +1,4 @@
-"""Apply a day -> target generator (Eq. 3: ``I^{d->x} = G^{d->x}(I^d)``) to manifests and folders.
+"""Apply a day -> target generator (Eq. 4: ``I^{d->x} = G^{d->x}(I^d)``) to manifests and folders.
 
 * :func:`translate_frames`: every day-clear train frame a training sample needs (targets and their
   neighbours, :func:`pipeline.data.pairs.frames_to_translate`) at network size (the manifest's images

@@ -2,7 +2,7 @@
 
 ``multiprocessing.Pool`` replaces a worker that exits abruptly (killed, out of memory, a crash inside a C
 library) and waits for ever for the result the dead worker held: a full disk during RobotCar extraction
-hung that way (issue 13). ``concurrent.futures.ProcessPoolExecutor`` marks the pool broken instead, and
+hung that way. ``concurrent.futures.ProcessPoolExecutor`` marks the pool broken instead, and
 ``map_unordered`` turns that into :class:`WorkerDied`, a one-line error. Imports nothing of ours.
 
 Workers are *spawned*, never forked: forking a process whose OpenCV or BLAS thread pools already run can

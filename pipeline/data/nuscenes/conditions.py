@@ -8,9 +8,9 @@ CONDITIONS = ("day-clear", "night", "day-rain")
 def condition_from_description(description: str) -> str:
     """Case-insensitive substring tests: 'night' -> ``night``, else 'rain' -> ``day-rain``, else ``day-clear``.
 
-    This is md4all's weather rule (datasets.md §2.1: night-clear and night-rain both count as ``night``)
-    and the devkit maintainers' advice (formats.md B6). 'after rain' counts as rain, as in md4all. The
-    extractor reads conditions with it, and the synthetic writer checks its descriptions against it.
+    This is md4all's weather rule (docs/reference/datasets.md §2.1: night-clear and night-rain both count as ``night``)
+    and the devkit maintainers' advice (docs/reference/raw_formats.md §B6). 'after rain' counts as rain, as in md4all.
+    The extractor reads conditions with it, and the synthetic writer checks its descriptions against it.
     """
     text = description.lower()
     if "night" in text:

@@ -1,6 +1,7 @@
 """``promptmono extract nuscenes``: a nuScenes devkit tree -> the frame manifest of the md4all protocol.
 
-Entry point: :func:`run_extract`. Protocol (datasets.md §2; devkit facts formats.md Part B):
+Entry point: :func:`run_extract`. Protocol (docs/reference/datasets.md §2; devkit facts docs/reference/raw_formats.md
+Part B):
 
 * Database: the official ``nuscenes.nuscenes.NuScenes(version, dataroot)``; splits from
   ``nuscenes.utils.splits.create_splits_scenes()`` (B6): official ``train`` -> split ``train``, official
@@ -132,7 +133,7 @@ def scale_intrinsics(
 
 
 def rigid(rotation_wxyz: Sequence[float], translation: Sequence[float]) -> np.ndarray:
-    """4x4 ``[R t; 0 1]`` of a nuScenes record (quaternion w, x, y, z; formats.md B3)."""
+    """4x4 ``[R t; 0 1]`` of a nuScenes record (quaternion w, x, y, z; docs/reference/raw_formats.md §B3)."""
     t = np.eye(4)
     t[:3, :3] = quat_wxyz_to_matrix(rotation_wxyz)
     t[:3, 3] = translation
@@ -140,7 +141,7 @@ def rigid(rotation_wxyz: Sequence[float], translation: Sequence[float]) -> np.nd
 
 
 def camera_to_world(ego_pose: Mapping[str, Any], calibrated_sensor: Mapping[str, Any]) -> np.ndarray:
-    """``T_world_cam = global_from_ego @ ego_from_cam`` (formats.md B3, B5 steps 3-4 inverted)."""
+    """``T_world_cam = global_from_ego @ ego_from_cam`` (docs/reference/raw_formats.md §B3, B5 steps 3-4 inverted)."""
     return rigid(ego_pose["rotation"], ego_pose["translation"]) @ rigid(
         calibrated_sensor["rotation"], calibrated_sensor["translation"]
     )
@@ -211,8 +212,8 @@ def _numbers(nusc, table: str, record: Mapping[str, Any], field_name: str, shape
 
 def checked_records(nusc, sd: Mapping[str, Any]) -> tuple[dict, dict]:
     """The calibrated_sensor and ego_pose records of a sample_data record, with every field make_frame reads
-    validated (formats.md B3): unit-normable rotations, finite translations, a camera matrix with positive
-    focal lengths, a positive image size, an integer timestamp."""
+    validated (docs/reference/raw_formats.md §B3): unit-normable rotations, finite translations, a camera matrix with
+    positive focal lengths, a positive image size, an integer timestamp."""
     where = f"{_table_path(nusc, 'sample_data')}: record {sd.get('token', '?')}"
     for key in ("calibrated_sensor_token", "ego_pose_token", "timestamp", "filename", "width", "height"):
         if key not in sd:
@@ -497,7 +498,8 @@ def run_tasks(tasks: Sequence[FrameTask], workers: int, progress: bool) -> dict[
 
 
 def load_nuscenes(root: Path, version: str):
-    """The official ``NuScenes`` database (formats.md B2); DataError naming the path if it cannot load."""
+    """The official ``NuScenes`` database (docs/reference/raw_formats.md §B2); DataError naming the path if it cannot
+    load."""
     from nuscenes.nuscenes import NuScenes  # lazy: importing the devkit takes ~1 s
 
     table_root = root / version
@@ -511,18 +513,19 @@ def load_nuscenes(root: Path, version: str):
     try:
         return NuScenes(version=version, dataroot=str(root), verbose=False)
     except FileNotFoundError as e:
-        raise DataError(f"{e.filename}: expected a nuScenes table (formats.md B2), got no file") from None
+        raise DataError(f"{e.filename}: expected a nuScenes table (docs/reference/raw_formats.md §B2), "
+                        "got no file") from None
     except json.JSONDecodeError:
         raise DataError(_first_invalid_table(table_root)) from None
     except (KeyError, TypeError, ValueError, IndexError) as e:
         # the devkit indexes the tables on load: a record without a field it needs, or of the wrong type
-        raise DataError(f"{table_root}: expected the nuScenes tables of formats.md B2, got a record the devkit "
-                        f"cannot index ({type(e).__name__}: {e})") from None
+        raise DataError(f"{table_root}: expected the nuScenes tables of docs/reference/raw_formats.md §B2, "
+                        f"got a record the devkit cannot index ({type(e).__name__}: {e})") from None
 
 
 def check_map_masks(root: Path, table_root: Path) -> None:
     """The devkit opens every ``map.json`` mask PNG on load and asserts it exists (a traceback); say which are
-    missing instead (they come with the metadata archive: formats.md B1)."""
+    missing instead (they come with the metadata archive: docs/reference/raw_formats.md §B1)."""
     path = table_root / "map.json"
     if not path.is_file():
         return
@@ -545,8 +548,8 @@ def _first_invalid_table(table_root: Path) -> str:
         try:
             json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            return f"{path}: expected a JSON table (formats.md B2), got invalid JSON ({e})"
-    return f"{table_root}: expected JSON tables (formats.md B2), got one the devkit cannot parse"
+            return f"{path}: expected a JSON table (docs/reference/raw_formats.md §B2), got invalid JSON ({e})"
+    return f"{table_root}: expected JSON tables (docs/reference/raw_formats.md §B2), got one the devkit cannot parse"
 
 
 def make_tasks(nusc, frames: Sequence[Frame], root: Path, out: Path, cfg: NuScenesExtractConfig) -> list[FrameTask]:

@@ -1,13 +1,14 @@
-"""Sparse LiDAR ground-truth depth of nuScenes keyframes (datasets.md §2.3; formats.md B4, B5).
+"""Sparse LiDAR ground-truth depth of nuScenes keyframes (docs/reference/datasets.md §2.3; docs/reference/raw_formats.md
+§B4, B5).
 
-Projection: the **official** devkit ``NuScenesExplorer.map_pointcloud_to_image`` (formats.md B5): the
-LIDAR_TOP keyframe of a sample goes lidar -> ego(t_lidar) -> global -> ego(t_cam) -> CAM_FRONT, depth =
+Projection: the **official** devkit ``NuScenesExplorer.map_pointcloud_to_image`` (docs/reference/raw_formats.md §B5):
+the LIDAR_TOP keyframe of a sample goes lidar -> ego(t_lidar) -> global -> ego(t_cam) -> CAM_FRONT, depth =
 camera z, points with z <= ``min_dist`` (1 m) and those outside the 1-pixel border are dropped. To keep
 worker processes light it runs on :class:`RecordTables`, a stand-in for the ``NuScenes`` object that
 holds only the six records the function reads (two sample_data, two calibrated_sensor, two ego_pose),
 so no worker has to load the whole database (minutes and gigabytes on v1.0-trainval).
 
-Rasterisation at the full 1600x900 (no resize, datasets.md §2.3): the devkit returns ``(u, v)`` with
+Rasterisation at the full 1600x900 (no resize, docs/reference/datasets.md §2.3): the devkit returns ``(u, v)`` with
 integer values at pixel centres, so the pixel that contains a point is ``(rint(u), rint(v))``. Where
 several points fall into one pixel we keep the **nearest** (smallest depth), a z-buffer. md4all instead
 truncates ``(u, v)`` to int and lets the last point written win (``generate_image_from_points``); we do
@@ -38,14 +39,15 @@ import numpy as np
 
 from pipeline.data.errors import DataError
 
-#: LIDAR_TOP ``.pcd.bin``: headerless little-endian float32, 5 values per point (formats.md B4).
+#: LIDAR_TOP ``.pcd.bin``: headerless little-endian float32, 5 values per point (docs/reference/raw_formats.md §B4).
 LIDAR_VALUES_PER_POINT = 5
 LIDAR_POINT_BYTES = LIDAR_VALUES_PER_POINT * 4  # 20
 #: Keys of a sparse GT file (module docstring).
 SPARSE_KEYS = ("u", "v", "depth", "width", "height")
-#: The tables ``map_pointcloud_to_image`` reads (formats.md B5).
+#: The tables ``map_pointcloud_to_image`` reads (docs/reference/raw_formats.md §B5).
 PROJECTION_TABLES = ("sample_data", "calibrated_sensor", "ego_pose")
-#: sample_data fields it reads (``sensor_modality`` is derived by the devkit at load, formats.md B2).
+#: sample_data fields it reads (``sensor_modality`` is derived by the devkit at load,
+#: docs/reference/raw_formats.md §B2).
 SAMPLE_DATA_FIELDS = ("filename", "calibrated_sensor_token", "ego_pose_token", "sensor_modality", "is_key_frame")
 
 
@@ -68,7 +70,8 @@ class SparseDepth:
 
 class RecordTables:
     """The part of a ``NuScenes`` object that ``NuScenesExplorer.map_pointcloud_to_image`` uses:
-    ``dataroot`` and ``get(table, token)`` (formats.md B5). Picklable, so it travels to worker processes."""
+    ``dataroot`` and ``get(table, token)`` (docs/reference/raw_formats.md §B5). Picklable, so it travels to worker
+    processes."""
 
     def __init__(self, dataroot: str | os.PathLike, tables: Mapping[str, Mapping[str, dict]]):
         self.dataroot = str(dataroot)
@@ -91,7 +94,7 @@ def projection_records(nusc, lidar_token: str, camera_token: str) -> RecordTable
     return RecordTables(nusc.dataroot, tables)
 
 
-#: a LIDAR_TOP coordinate beyond this is corrupt data, not a return (HDL-32E: ~100 m; formats.md B4)
+#: a LIDAR_TOP coordinate beyond this is corrupt data, not a return (HDL-32E: ~100 m; docs/reference/raw_formats.md §B4)
 LIDAR_PLAUSIBLE_RANGE_M = 1000.0
 
 
@@ -122,7 +125,8 @@ def project_lidar(
     records: RecordTables, lidar_token: str, camera_token: str, min_dist: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]:
     """``(u, v, depth, (width, height))`` of the LiDAR points seen by the camera, from the devkit's
-    ``map_pointcloud_to_image`` (formats.md B5); ``(width, height)`` is the real image size it used."""
+    ``map_pointcloud_to_image`` (docs/reference/raw_formats.md §B5); ``(width, height)`` is the real image size it
+    used."""
     from nuscenes.nuscenes import NuScenesExplorer  # lazy: importing the devkit takes ~1 s
 
     check_lidar_file(Path(records.dataroot) / records.get("sample_data", lidar_token)["filename"])

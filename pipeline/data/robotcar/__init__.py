@@ -1,1 +1,1 @@
-"""Oxford RobotCar: strict readers of the raw on-disk formats (formats.md Part A)."""
+"""Oxford RobotCar: strict readers of the raw on-disk formats (docs/reference/raw_formats.md Part A)."""

@@ -1,15 +1,15 @@
-"""ADDS's released RobotCar test sets as a run's test frames (Table 1 M rows; issue 14).
+"""ADDS's released RobotCar test sets as a run's test frames (Table 1 M rows).
 
 ADDS (LINA-lln/ADDS-DepthNet; PaddleVideo's ADDS docs) releases its 451 day and 411 night test frames as
 folders of images named by a 10-digit index, ``day_val_451/0000030525.png``, with the GT of each in the
 sibling folder ``day_val_451_gt/0000030525.png`` (16-bit PNG, metres x 256, the undistorted 1280x960 frame;
-datasets.md §1.3, §1.4). About 40 % of the names carry a prefix other than ``0000`` and cannot be mapped to
-the two traversals' timestamps (the mapping route's limit), so this route reads the released files directly:
+docs/reference/datasets.md §1.3, §1.4). About 40 % of the names carry a prefix other than ``0000`` and cannot be mapped
+to the two traversals' timestamps (the mapping route's limit), so this route reads the released files directly:
 no timestamps, no poses (the pose metrics skip these frames), GT as released.
 
 **Assumptions about files we have never seen** (docs/real_data.md says the same next to the step):
 the released images are RGB (or BGR-decodable) PNG or JPEG files of the ADDS crop (rows 160-800 of the
-undistorted 1280x960 frame) at any size of its 2:1 aspect (ADDS issue #10: "already cropped and resized";
+undistorted 1280x960 frame) at any size of its 2:1 aspect (LINA-lln/ADDS-DepthNet#10: "already cropped and resized";
 512x256 expected), or full 1280x960 undistorted frames (cropped here); anything else is refused. The GT
 folder is ``<image folder>_gt`` with one ``<index>.png`` per image.
 """
@@ -31,7 +31,7 @@ from pipeline.data.images import read_bgr
 GT_FOLDER_SUFFIX = "_gt"
 #: image file types looked for in a released folder
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-#: the released names: a 10-digit index (datasets.md §1.3)
+#: the released names: a 10-digit index (docs/reference/datasets.md §1.3)
 _INDEX = re.compile(r"^\d{10}$")
 #: the setting whose crop the released images are in
 RELEASE_SETTING = "M"

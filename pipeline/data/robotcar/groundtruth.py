@@ -1,33 +1,34 @@
-"""RobotCar test ground-truth depth: read a released set, or build it from ``lms_front`` (datasets.md §1.4).
+"""RobotCar test ground-truth depth: read a released set, or build it from ``lms_front`` (docs/reference/datasets.md
+§1.4).
 
 **Stored format** (all GT written by the extractor, whatever its source): a 16-bit PNG per test frame
 (:mod:`pipeline.data.depth_png`),
 ``value = round(depth_m * 256)``, ``0`` = no depth, at the full **undistorted 1280x960** resolution (the
-ADDS convention, datasets.md §1.4; protocols crop at evaluation time, §1.7). One step is 1/256 m = 3.9 mm
+ADDS convention, docs/reference/datasets.md §1.4; protocols crop at evaluation time, §1.7). One step is 1/256 m = 3.9 mm
 (a rounding error of at most 2 mm, 0.1 % at 2 m and less beyond), and the largest depth is 65535/256 =
-255.996 m; depths that do not fit are stored as 0 (LMS-151 range is 50 m, formats.md A7, so only a
+255.996 m; depths that do not fit are stored as 0 (LMS-151 range is 50 m, docs/reference/raw_formats.md §A7, so only a
 released set could hold such values).
 
-**Building it** (fixes SDK defects 1-3 of formats.md A9; the rule of RNW issue #2 / md4all):
+**Building it** (fixes SDK defects 1-3 of docs/reference/raw_formats.md §A9; the rule of w2kun/RNW#2 / md4all):
 
 1. scans: every line of ``lms_front.timestamps`` with ``t - window <= s <= t + window`` (inclusive, the
    SDK's rule), ``window = gt_window_s`` (±4 s as RNW/md4all). Scans whose ``.bin`` was not downloaded
-   are skipped and counted (formats.md A2).
+   are skipped and counted (docs/reference/raw_formats.md §A2).
 2. each scan k is moved with the vehicle pose **at its own time** s_k, interpolated by
    :func:`pipeline.data.robotcar.raw.interpolate_poses` (true SLERP, no zero-order hold, no off-by-one).
    Pose times must bracket every scan used and the frame time itself, else ``DataError``.
    Vehicle poses: INS: ``T_ned_vehicle = T_ned_ins @ inv(G_vehicle_ins)`` (``gps/ins.csv`` is the INS
-   frame, ``extrinsics/ins.txt`` is ``G_vehicle_ins``, formats.md A6/A8); VO: ``chain_vo`` is already
-   the vehicle (= stereo) frame.
+   frame, ``extrinsics/ins.txt`` is ``G_vehicle_ins``, docs/reference/raw_formats.md §A6/A8); VO: ``chain_vo`` is
+   already the vehicle (= stereo) frame.
 3. laser point -> image frame at t: ``inv(T_w_vehicle(t) @ G_camera_image) @ T_w_vehicle(s_k) @
-   G_vehicle_laser @ [x, y, 0, 1]`` (LMS points lie in the laser's x-y plane, formats.md A7; stereo =
-   vehicle frame, ``G_camera_image`` from the model file, formats.md A5).
+   G_vehicle_laser @ [x, y, 0, 1]`` (LMS points lie in the laser's x-y plane, docs/reference/raw_formats.md §A7;
+   stereo = vehicle frame, ``G_camera_image`` from the model file, docs/reference/raw_formats.md §A5).
 4. project with the model's K into the undistorted image; depth = z. Keep ``z > GT_MIN_DEPTH_M``
    (0.1 m: nothing real is closer to the lens, and it keeps 1/z finite; the SDK keeps z >= 0) and round
    (u, v) to the **nearest pixel centre** (``floor(u + 0.5)``, centres at integers) inside the image.
 5. z-buffer: the **nearest** depth per pixel wins (deterministic: ties cannot change the value).
 
-Known, not fixed (datasets.md §1.4, §4): accumulating ±4 s of a push-broom laser lets points that are
+Known, not fixed (docs/reference/datasets.md §1.4, §4): accumulating ±4 s of a push-broom laser lets points that are
 occluded at time t show through where no nearer point lands in the same pixel, and moving objects smear.
 
 Released GT: ADDS 16-bit PNG (/256, named ``<index>.png`` by the ADDS frame name, or ``<timestamp>.png``)
@@ -103,7 +104,8 @@ def read_released_gt(path: Path, fmt: str) -> np.ndarray:
 
 
 def vehicle_poses_from_ins(ins_poses: np.ndarray, g_vehicle_ins: np.ndarray) -> np.ndarray:
-    """``T_ned_vehicle = T_ned_ins @ inv(G_vehicle_ins)`` for a stack of INS poses (formats.md A6, A8)."""
+    """``T_ned_vehicle = T_ned_ins @ inv(G_vehicle_ins)`` for a stack of INS poses (docs/reference/raw_formats.md §A6,
+    A8)."""
     return np.asarray(ins_poses, dtype=np.float64) @ se3_inverse(g_vehicle_ins)
 
 

@@ -1,7 +1,8 @@
-"""Intrinsics of the processed RobotCar image: undistorted 1280x960 -> crop -> resize (datasets.md §1.6).
+"""Intrinsics of the processed RobotCar image: undistorted 1280x960 -> crop -> resize (docs/reference/datasets.md §1.6).
 
 Convention (the project's, ``pipeline/geometry/camera.py``): pixel (u, v) has integer values at pixel
-**centres**, so the SDK model file's ``fx fy cx cy`` (formats.md A5) apply to the undistorted image as is.
+**centres**, so the SDK model file's ``fx fy cx cy`` (docs/reference/raw_formats.md §A5) apply to the undistorted image
+as is.
 
 * Crop ``(x0, y0, w, h)``: ``cx -= x0``, ``cy -= y0``; focal lengths unchanged.
 * Resize ``w x h -> W x H`` with ``sx = W / w``, ``sy = H / h``. ``cv2.resize`` maps the output pixel
@@ -11,11 +12,11 @@ Convention (the project's, ``pipeline/geometry/camera.py``): pixel (u, v) has in
       fx' = fx sx,   fy' = fy sy,   cx' = (cx + 0.5) sx - 0.5,   cy' = (cy + 0.5) sy - 0.5
 
   This is what the images written by the extractor obey (:func:`processed_intrinsics`).
-* The datasets.md §1.6 table (and RNW's ``ResizeWithIntrinsic``) scales the principal point as
+* The docs/reference/datasets.md §1.6 table (and RNW's ``ResizeWithIntrinsic``) scales the principal point as
   ``cx' = cx sx`` (the pixel-corner convention): :func:`corner_convention_intrinsics`. The two differ by
   ``0.5 (1 - s)`` pixels (0.3 px for the ADDS 2.5x downscale); the focal lengths are identical.
 
-Settings (``params.yaml`` ``extract.robotcar.settings``, from datasets.md §1.6):
+Settings (``params.yaml`` ``extract.robotcar.settings``, from docs/reference/datasets.md §1.6):
 
 ==========  =====================  =========  ======================  ==================================
 setting     crop (x0, y0, w, h)    size       fx = fy (px)            note
@@ -26,13 +27,13 @@ setting     crop (x0, y0, w, h)    size       fx = fy (px)            note
 ==========  =====================  =========  ======================  ==================================
 
 **Not copied: ADDS's fy bug.** ADDS normalises fy by the *uncropped* height 960 although its images are the
-640-row crop, so its fy is 2/3 of the geometric value (262.14 instead of 393.22 at 512x256; datasets.md
+640-row crop, so its fy is 2/3 of the geometric value (262.14 instead of 393.22 at 512x256; docs/reference/datasets.md
 §1.6, "ADDS code" row). We use the geometric fy, which is what the pixels obey.
 
-**Why the default is not the paper's 1152x672 -> 576x320:** datasets.md §1.6 found no public repository
+**Why the default is not the paper's 1152x672 -> 576x320:** docs/reference/datasets.md §1.6 found no public repository
 that uses a 1152x672 crop (RNW/STEPS use 1152x640, ADDS 1280x640), and 672 -> 320 is a different scale
 than 1152 -> 576, so it would squash the image vertically (fx != fy). ``paper`` stays available as a
-setting; ``M`` (the ADDS geometry, matching the 451/411 ADDS test protocol, datasets.md §1.7) is the
+setting; ``M`` (the ADDS geometry, matching the 451/411 ADDS test protocol, docs/reference/datasets.md §1.7) is the
 default.
 """
 
@@ -42,7 +43,7 @@ from dataclasses import dataclass
 
 from pipeline.config import ConfigError, CropSetting
 
-#: The stereo/left frame and therefore the undistorted image (the LUT's size), formats.md A4/A5.
+#: The stereo/left frame and therefore the undistorted image (the LUT's size), docs/reference/raw_formats.md §A4/A5.
 UNDISTORTED_WIDTH = 1280
 UNDISTORTED_HEIGHT = 960
 
@@ -95,7 +96,8 @@ def resize_intrinsics(k: Intrinsics, out_w: int, out_h: int) -> Intrinsics:
 
 
 def model_intrinsics(fx: float, fy: float, cx: float, cy: float) -> Intrinsics:
-    """The model file's intrinsics (formats.md A5) as an :class:`Intrinsics` of the undistorted image."""
+    """The model file's intrinsics (docs/reference/raw_formats.md §A5) as an :class:`Intrinsics` of the undistorted
+    image."""
     return Intrinsics(fx, fy, cx, cy, UNDISTORTED_WIDTH, UNDISTORTED_HEIGHT)
 
 
@@ -107,7 +109,8 @@ def processed_intrinsics(k: Intrinsics, setting: CropSetting) -> Intrinsics:
 
 
 def corner_convention_intrinsics(k: Intrinsics, setting: CropSetting) -> Intrinsics:
-    """The datasets.md §1.6 table's numbers: ``cx' = (cx - x0) sx`` (no half-pixel shift). For comparison only."""
+    """The docs/reference/datasets.md §1.6 table's numbers: ``cx' = (cx - x0) sx`` (no half-pixel shift). For comparison
+    only."""
     check_crop(setting, k.width, k.height)
     x0, y0, w, h = setting.crop
     out_w, out_h = setting.size

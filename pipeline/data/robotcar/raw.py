@@ -1,15 +1,15 @@
 """Strict readers for the raw on-disk formats of the Oxford RobotCar dataset.
 
-The authority for every convention here is ``/work/shared/reference/formats.md`` Part A (sections cited as
-"formats.md A<n>"); no code is taken from the RobotCar SDK. Everything is a pure function of its inputs.
+The authority for every convention here is ``docs/reference/raw_formats.md`` Part A (sections cited as
+"§A<n>"); no code is taken from the RobotCar SDK. Everything is a pure function of its inputs.
 
 Errors: a file that exists but does not have the documented format raises :class:`RobotCarFormatError`
 (a ``ValueError``) with a one-line message ``"<path>: expected ..., got ..."``. A file that does not exist
 raises ``FileNotFoundError`` instead, because a missing file is normal for RobotCar (chunks that were not
-downloaded, formats.md A2) while a malformed one is not.
+downloaded, docs/reference/raw_formats.md §A2) while a malformed one is not.
 
-Frames (formats.md A6): the vehicle frame is the stereo camera frame, x forward, y right, z down. A pose
-``T`` is a 4x4 ``[R t; 0 1]`` with ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
+Frames (docs/reference/raw_formats.md §A6): the vehicle frame is the stereo camera frame, x forward, y right, z down. A
+pose ``T`` is a 4x4 ``[R t; 0 1]`` with ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pipeline.geometry.transforms import se3_from_xyzrpy
 PathLike = str | os.PathLike
 
 # ---------------------------------------------------------------------------------------------------------
-# Format constants (formats.md A2, A5, A7, A8)
+# Format constants (docs/reference/raw_formats.md §A2, A5, A7, A8)
 # ---------------------------------------------------------------------------------------------------------
 
 #: One timestamps line: "<timestamp_us> <chunk>", two non-negative integers and exactly one space (A2).
@@ -88,7 +88,7 @@ GBRG_TO_RGB = cv2.COLOR_BayerGR2RGB
 
 
 class RobotCarFormatError(DataError):
-    """A RobotCar file exists but does not have the format documented in formats.md Part A."""
+    """A RobotCar file exists but does not have the format documented in docs/reference/raw_formats.md Part A."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -104,7 +104,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class CameraModel:
-    """A RobotCar camera model (formats.md A5).
+    """A RobotCar camera model (docs/reference/raw_formats.md §A5).
 
     ``fx, fy, cx, cy`` are pinhole intrinsics (pixels) of the **undistorted** image. ``G_camera_image``
     maps image-frame points (x right, y down, z optical axis) into the camera base frame (x forward,
@@ -134,7 +134,7 @@ class PoseSeries:
 
 @dataclass(frozen=True, eq=False)
 class InsRecord:
-    """Contents of ``gps/ins.csv`` (formats.md A8).
+    """Contents of ``gps/ins.csv`` (docs/reference/raw_formats.md §A8).
 
     ``poses[k] = T(northing, easting, down, roll, pitch, yaw)``: the INS frame in the local NED frame.
     ``velocities_ned`` is ``(N, 3)`` (north, east, down) m/s; ``status`` holds the ``ins_status`` strings.
@@ -153,7 +153,7 @@ class InsRecord:
 
 @dataclass(frozen=True, eq=False)
 class VoRecord:
-    """Rows of ``vo/vo.csv`` (formats.md A8): ``relative[k]`` is the pose of the frame at
+    """Rows of ``vo/vo.csv`` (docs/reference/raw_formats.md §A8): ``relative[k]`` is the pose of the frame at
     ``source_timestamps[k]`` expressed in the frame at ``destination_timestamps[k]``."""
 
     source_timestamps: np.ndarray
@@ -193,7 +193,7 @@ def _parse_floats(tokens: list[str], path: Path, where: str) -> list[float]:
 def se3_stack_from_xyzrpy(xyzrpy: np.ndarray) -> np.ndarray:
     """Vectorised :func:`pipeline.geometry.transforms.se3_from_xyzrpy`: ``(N, 6)`` -> ``(N, 4, 4)``.
 
-    Rows are ``x y z roll pitch yaw`` and ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (formats.md A6).
+    Rows are ``x y z roll pitch yaw`` and ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (docs/reference/raw_formats.md §A6).
     """
     v = np.asarray(xyzrpy, dtype=np.float64).reshape(-1, 6)
     cr, sr = np.cos(v[:, 3]), np.sin(v[:, 3])
@@ -225,14 +225,14 @@ def _check_strictly_ascending(t: np.ndarray, path: PathLike, what: str, first_da
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Timestamps (formats.md A2)
+# Timestamps (docs/reference/raw_formats.md §A2)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def read_timestamps(path: PathLike) -> np.ndarray:
     """Read a ``*.timestamps`` file into an ``(N, 2)`` int64 array of ``(timestamp_us, chunk)``.
 
-    formats.md A2: one line per frame, ``"<timestamp> <chunk>"`` with exactly one space, no header,
+    docs/reference/raw_formats.md §A2: one line per frame, ``"<timestamp> <chunk>"`` with exactly one space, no header,
     UNIX microseconds, chunk >= 1, timestamps strictly ascending (they name the files, so no repeats).
     A final newline is optional; blank lines are rejected.
     """
@@ -258,12 +258,12 @@ def read_timestamps(path: PathLike) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Camera model and distortion LUT (formats.md A5)
+# Camera model and distortion LUT (docs/reference/raw_formats.md §A5)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def read_camera_model(models_dir: PathLike, name: str = "stereo_wide_left") -> CameraModel:
-    """Parse ``<models_dir>/<name>.txt`` (formats.md A5).
+    """Parse ``<models_dir>/<name>.txt`` (docs/reference/raw_formats.md §A5).
 
     Line 1: ``fx fy cx cy``; lines 2-5: the rows of the 4x4 ``G_camera_image``. Exactly 5 lines (a final
     newline is allowed, a blank line is not, since the SDK's parser would turn it into a ragged matrix).
@@ -309,8 +309,8 @@ def read_camera_model(models_dir: PathLike, name: str = "stereo_wide_left") -> C
 def read_distortion_lut(path: PathLike, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Read a ``*_distortion_lut.bin`` into ``(map_x, map_y)``, float32 ``(height, width)``, for cv2.remap.
 
-    formats.md A5: headerless little-endian float64; the first H*W values are u (column), the next H*W
-    are v (row); entry k belongs to the **undistorted** pixel (row k // W, col k % W) and holds the
+    docs/reference/raw_formats.md §A5: headerless little-endian float64; the first H*W values are u (column), the next
+    H*W are v (row); entry k belongs to the **undistorted** pixel (row k // W, col k % W) and holds the
     0-based position to sample in the **distorted** raw image. Raises if the file does not hold exactly
     2*H*W values or holds a non-finite value.
     """
@@ -333,14 +333,14 @@ def read_distortion_lut(path: PathLike, width: int, height: int) -> tuple[np.nda
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Images (formats.md A4)
+# Images (docs/reference/raw_formats.md §A4)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def demosaic_gbrg(raw: np.ndarray) -> np.ndarray:
     """Demosaic an 8-bit GBRG Bayer mosaic (row 0: G B ..., row 1: R G ...) to uint8 RGB ``(H, W, 3)``.
 
-    formats.md A4 (stereo pattern ``gbrg``). OpenCV's bilinear demosaic (``COLOR_BayerGR2RGB``, see
+    docs/reference/raw_formats.md §A4 (stereo pattern ``gbrg``). OpenCV's bilinear demosaic (``COLOR_BayerGR2RGB``, see
     :data:`GBRG_TO_RGB`); the SDK also uses a bilinear demosaic. Output channel order is R, G, B.
     """
     raw = np.asarray(raw)
@@ -352,8 +352,8 @@ def demosaic_gbrg(raw: np.ndarray) -> np.ndarray:
 def undistort(img: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
     """Undistort with a LUT from :func:`read_distortion_lut`: ``out[r, c] = img(map_y[r, c], map_x[r, c])``.
 
-    One ``cv2.remap``, bilinear, samples outside the image are 0 (formats.md A5). As in the SDK the LUT
-    must have the image's size.
+    One ``cv2.remap``, bilinear, samples outside the image are 0 (docs/reference/raw_formats.md §A5). As in the SDK the
+    LUT must have the image's size.
     """
     map_x = np.asarray(map_x, dtype=np.float32)
     map_y = np.asarray(map_y, dtype=np.float32)
@@ -367,8 +367,8 @@ def undistort(img: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarr
 def load_stereo_image(path: PathLike, map_x: np.ndarray | None, map_y: np.ndarray | None) -> np.ndarray:
     """Load a stereo frame as undistorted uint8 RGB ``(H, W, 3)``: read PNG, demosaic GBRG, undistort.
 
-    formats.md A4/A5: the PNG must be an 8-bit single-channel raw Bayer mosaic. Pass ``map_x = map_y =
-    None`` to skip undistortion (equivalent to an identity LUT).
+    docs/reference/raw_formats.md §A4/A5: the PNG must be an 8-bit single-channel raw Bayer mosaic. Pass
+    ``map_x = map_y = None`` to skip undistortion (equivalent to an identity LUT).
     """
     p = _require_file(path)
     data = np.fromfile(p, dtype=np.uint8)
@@ -393,15 +393,15 @@ def load_stereo_image(path: PathLike, map_x: np.ndarray | None, map_y: np.ndarra
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Extrinsics (formats.md A6)
+# Extrinsics (docs/reference/raw_formats.md §A6)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def read_extrinsics(path: PathLike) -> np.ndarray:
     """Read ``extrinsics/<sensor>.txt`` -> 4x4 ``T = [R t; 0 1]``, ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
 
-    formats.md A6: one line ``x y z roll pitch yaw`` (metres, radians) with single spaces; the trailing
-    newline is optional. For lasers and the INS, ``T = G_vehicle_sensor``; for mono cameras the SDK applies
+    docs/reference/raw_formats.md §A6: one line ``x y z roll pitch yaw`` (metres, radians) with single spaces; the
+    trailing newline is optional. For lasers and the INS, ``T = G_vehicle_sensor``; for mono cameras the SDK applies
     the file as ``G_camera_vehicle``. This function only builds the matrix.
     """
     p = _require_file(path)
@@ -417,7 +417,7 @@ def read_extrinsics(path: PathLike) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Pose files (formats.md A8)
+# Pose files (docs/reference/raw_formats.md §A8)
 # ---------------------------------------------------------------------------------------------------------
 
 
@@ -480,7 +480,7 @@ def _float_columns(columns: dict[str, np.ndarray], cols: tuple[str, ...], path: 
 
 
 def read_ins(path: PathLike) -> InsRecord:
-    """Read ``gps/ins.csv`` (formats.md A8) into an :class:`InsRecord`.
+    """Read ``gps/ins.csv`` (docs/reference/raw_formats.md §A8) into an :class:`InsRecord`.
 
     The header must be exactly the 15 columns of :data:`INS_HEADER`. The absolute pose of row k is
     ``T(northing, easting, down, roll, pitch, yaw)`` (the INS frame in local NED; it is **not** the
@@ -505,7 +505,7 @@ def read_ins(path: PathLike) -> InsRecord:
 
 
 def read_vo(path: PathLike) -> VoRecord:
-    """Read ``vo/vo.csv`` (formats.md A8) into a :class:`VoRecord`.
+    """Read ``vo/vo.csv`` (docs/reference/raw_formats.md §A8) into a :class:`VoRecord`.
 
     Header ``source_timestamp,destination_timestamp,x,y,z,roll,pitch,yaw``; row k gives the pose of the
     source frame in the destination frame, ``relative[k] = T(x, y, z, roll, pitch, yaw)``. Source
@@ -521,7 +521,7 @@ def read_vo(path: PathLike) -> VoRecord:
 
 
 def chain_vo(vo: VoRecord, require_contiguous: bool = False) -> PoseSeries:
-    """Absolute poses from relative VO rows, chained the way the SDK does (formats.md A8).
+    """Absolute poses from relative VO rows, chained the way the SDK does (docs/reference/raw_formats.md §A8).
 
     ``absolute_k = absolute_{k-1} @ relative_k`` in file order, assigned to ``source_timestamp_k``; the
     chain is anchored with the identity at ``destination_timestamps[0]``. So the result has N+1 poses
@@ -549,14 +549,14 @@ def chain_vo(vo: VoRecord, require_contiguous: bool = False) -> PoseSeries:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Laser scans (formats.md A7)
+# Laser scans (docs/reference/raw_formats.md §A7)
 # ---------------------------------------------------------------------------------------------------------
 
 
 def read_lms_scan(path: PathLike) -> np.ndarray:
     """Read an LMS-151 ``<t>.bin`` -> ``(N, 3)`` float64 ``(x, y, reflectance)`` in the laser frame (z = 0).
 
-    formats.md A7: headerless float64, interleaved triplets per point. The size must be a positive
+    docs/reference/raw_formats.md §A7: headerless float64, interleaved triplets per point. The size must be a positive
     multiple of 24 bytes; anything else is a truncated download.
     """
     p = _require_file(path)
@@ -570,7 +570,7 @@ def read_lms_scan(path: PathLike) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Pose interpolation (fixes SDK defects 1 and 3, formats.md A9)
+# Pose interpolation (fixes SDK defects 1 and 3, docs/reference/raw_formats.md §A9)
 # ---------------------------------------------------------------------------------------------------------
 
 
@@ -578,7 +578,7 @@ def interpolate_poses(pose_times: np.ndarray, poses: np.ndarray, query_times: np
     """Interpolate 4x4 poses at ``query_times``: linear translation + quaternion SLERP of the rotation.
 
     Between the bracketing knots ``t_i <= q <= t_{i+1}`` the fraction is ``(q - t_i) / (t_{i+1} - t_i)``
-    (true division, unlike SDK defect 1 in formats.md A9). A query outside ``[t_0, t_{N-1}]`` raises
+    (true division, unlike SDK defect 1 in docs/reference/raw_formats.md §A9). A query outside ``[t_0, t_{N-1}]`` raises
     ``ValueError`` instead of wrapping or holding (SDK defect 3). A query equal to a knot returns that
     knot's pose exactly. ``pose_times`` must be strictly ascending; times may be int64 microseconds.
     Returns ``(M, 4, 4)``.

@@ -1,9 +1,9 @@
-"""Which RobotCar frames become train targets, train neighbours and test frames (datasets.md §1.1-1.3).
+"""Which RobotCar frames become train targets, train neighbours and test frames (docs/reference/datasets.md §1.1-1.3).
 
 Pure functions over the frame index of one run: ``index`` below is the 0-based line number of a frame in
-``<run>/stereo.timestamps`` (formats.md A2), which is also the order of the frames in time.
+``<run>/stereo.timestamps`` (docs/reference/raw_formats.md §A2), which is also the order of the frames in time.
 
-Training (datasets.md §1.2):
+Training (docs/reference/datasets.md §1.2):
 
 * candidates: frames of ``train_chunks`` whose PNG exists, that have a pose, and that are not test frames;
 * **static frames are dropped**: frame i is static when the translation from frame i to frame i + 1 (the
@@ -20,11 +20,11 @@ Training (datasets.md §1.2):
   frames 0 and L-1 are rows with ``role = neighbour`` so every ``prev_id`` / ``next_id`` of the manifest
   resolves. Sequences shorter than 3 frames contain no target and are left out ("isolated" frames).
 
-Test (datasets.md §1.3): the frames of a community list when one is configured for the run (RNW/STEPS:
+Test (docs/reference/datasets.md §1.3): the frames of a community list when one is configured for the run (RNW/STEPS:
 one raw timestamp per line; ADDS: ``<folder>/<10-digit index>`` lines plus an index -> timestamp mapping
 file, see :func:`read_adds_mapping`), else every ``test_stride``-th line of ``stereo.timestamps`` within
 ``test_chunks`` (counting from the first test-chunk line; frames whose PNG is absent are then skipped).
-Test rows have no neighbours (evaluation uses the target frame only, datasets.md §1.7).
+Test rows have no neighbours (evaluation uses the target frame only, docs/reference/datasets.md §1.7).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ SPLIT_TRAIN = "train"
 SPLIT_TEST = "test"
 #: A train sequence needs a previous and a next frame around each target.
 MIN_SEQUENCE_LENGTH = 3
-#: ADDS names frames by a zero-padded 10-digit index (datasets.md §1.3: ``day_val_451/0000030525``).
+#: ADDS names frames by a zero-padded 10-digit index (docs/reference/datasets.md §1.3: ``day_val_451/0000030525``).
 ADDS_INDEX_DIGITS = 10
 
 _INTEGER = re.compile(r"^\d+$")
@@ -141,7 +141,7 @@ def strided_test_indices(chunk_indices: np.ndarray, stride: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Community test lists (datasets.md §1.3)
+# Community test lists (docs/reference/datasets.md §1.3)
 # ---------------------------------------------------------------------------------------------------------
 
 
@@ -191,7 +191,7 @@ def read_adds_test_list(path: str | Path) -> list[str]:
 def read_adds_mapping(path: str | Path) -> dict[str, int]:
     """ADDS index -> raw timestamp mapping (``1209_all_files.txt`` / ``1216_all_files.txt``).
 
-    The files are only on Baidu BOS (datasets.md §1.2, §1.8) and their layout is not documented, so this
+    The files are only on Baidu BOS (docs/reference/datasets.md §1.2, §1.8) and their layout is not documented, so this
     parser **assumes**: one frame per non-empty line, exactly two whitespace-separated fields, one of them
     the ADDS index (exactly 10 digits) and the other the raw timestamp, written either as a bare integer
     or as a path whose file name is ``<timestamp>`` or ``<timestamp>.png`` (e.g.
