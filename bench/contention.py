@@ -4,7 +4,8 @@
         [--variant full] [--out bench/results/contention.json]
 
 A setting is a ``train.threads`` value (``auto``, a count, or ``null`` for torch's default), optionally with
-``:passive`` (``OMP_WAIT_POLICY=PASSIVE`` in the environment of the training process). Each measurement is a
+``:passive`` (``OMP_WAIT_POLICY=PASSIVE`` in the environment of the training process) or ``:spin=N``
+(``GOMP_SPINCOUNT=N``: how long an OpenMP thread spins at a barrier before it sleeps). Each measurement is a
 fresh worker process that applies the setting the way ``promptmono train`` does
 (:func:`pipeline.train.threads.ThreadPolicy`, re-checked every ``--recheck-s`` seconds), builds the depth net
 and a random 192x96 batch of 8 (as ``bench/train_step_ab.py``), takes one warm-up step and times ``--steps``
@@ -68,8 +69,10 @@ def measure(setting: str, args, busy: bool) -> dict:
     env = os.environ | {"PYTHONPATH": str(REPO)}
     if flag == "passive":
         env["OMP_WAIT_POLICY"] = "PASSIVE"
+    elif flag.startswith("spin="):
+        env["GOMP_SPINCOUNT"] = flag.removeprefix("spin=")
     elif flag:
-        raise SystemExit(f"unknown setting flag {flag!r} in {setting!r} (passive)")
+        raise SystemExit(f"unknown setting flag {flag!r} in {setting!r} (passive | spin=N)")
     hog = subprocess.Popen([sys.executable, "-c", BUSY]) if busy else None
     try:
         if hog is not None:

@@ -103,10 +103,11 @@ class ThreadPolicy:
 
     def __init__(self, setting: ThreadSetting, recheck_seconds: float = RECHECK_SECONDS,
                  clock: Callable[[], float] = time.monotonic,
-                 snapshot: Callable[[], dict[int, float]] = competing_cpu_seconds) -> None:
+                 snapshot: Callable[[], dict[int, float]] = competing_cpu_seconds,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         self.setting = setting
         self.recheck_seconds = recheck_seconds
-        self.clock, self.snapshot = clock, snapshot
+        self.clock, self.snapshot, self.sleep = clock, snapshot, sleep
         self.available = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         self.adaptive = setting == AUTO and Path("/proc/self/stat").exists()
         self.history: list[tuple[int, int]] = []
@@ -117,7 +118,7 @@ class ThreadPolicy:
             self._apply(step, self.setting)
         elif self.adaptive:
             self._window = (self.clock(), self.snapshot())
-            time.sleep(START_SAMPLE_SECONDS)
+            self.sleep(START_SAMPLE_SECONDS)
             self._recheck(step)
 
     def step(self, step: int) -> None:
