@@ -6,9 +6,9 @@
    image; max abs differences of the disparities and the loss, relative difference of the gradient.
 2. Throughput: 50 training steps at 512x256, batch 16, bf16 autocast + channels_last, for the
    baseline decoder and for GCPA (and PGM+PIM with --variants): images/s over the last 40 steps and
-   peak CUDA memory; with ``--compile`` also each variant through ``train.compile``'s
-   :func:`pipeline.train.acceleration.compiled` (the first steps, which compile, are outside the timing;
-   the compile time is reported).
+   peak CUDA memory; with ``--compile`` also each variant through ``torch.compile`` (not a training option:
+   on 2 CPU cores it gave nothing, bench/train_step_ab.py; the first steps, which compile, are outside the
+   timing and reported as ``warmup_s``).
 
     python bench/gpu_check.py [--steps 50] [--batch 16] [--size 512x256] [--compile]
         [--out bench/results/gpu_check.json]
@@ -30,7 +30,6 @@ sys.path.insert(0, str(REPO))
 from bench.train_step_time import VARIANTS, make_batch  # noqa: E402
 from pipeline.config import LossConfig  # noqa: E402
 from pipeline.models.depth_net import DepthNet, to_channels_last  # noqa: E402
-from pipeline.train.acceleration import compiled  # noqa: E402
 from pipeline.train.step import training_losses  # noqa: E402
 
 
@@ -68,7 +67,7 @@ def throughput(name: str, width: int, height: int, batch_size: int, steps: int, 
     torch.manual_seed(0)
     net = to_channels_last(DepthNet(cfg).cuda())
     opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=1e-4)
-    train_net = compiled(net) if compile_net else net
+    train_net = torch.compile(net) if compile_net else net
     batch = {k: v.cuda() for k, v in make_batch(batch_size, width, height, torch.Generator().manual_seed(0)).items()}
     batch["hard"] = batch["hard"].contiguous(memory_format=torch.channels_last)
     torch.cuda.reset_peak_memory_stats()
@@ -97,7 +96,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--size", default="512x256")
     ap.add_argument("--variants", default="baseline,gcpa")
-    ap.add_argument("--compile", action="store_true", help="also time each variant compiled (train.compile)")
+    ap.add_argument("--compile", action="store_true", help="also time each variant through torch.compile")
     ap.add_argument("--out", type=Path, default=REPO / "bench" / "results" / "gpu_check.json")
     args = ap.parse_args()
     if not torch.cuda.is_available():

@@ -4,12 +4,13 @@
     .venv/bin/python bench/train_stage_ab.py --old /tmp/old --frames data/interim/robotcar \\
         --pairs data/pairs/robotcar.parquet [--profile bench] [--rounds 2] [--set KEY=VALUE ...] [--new-set ...]
 
-Each round runs the train stage of both checkouts back-to-back (order alternating between rounds), each in
-its own checkout (its own params.yaml, code and ``--set`` overrides; ``--new-set`` only for this one) on the
-same frames and pair manifest, with fresh output and checkpoint folders (nothing resumed). Reported per
-round and as medians: the command's wall time (process start to exit: imports, data loading, any
-compilation, every step, checkpoints, the final write), the run's own ``train_seconds`` (the step loop),
-the speed-up old / new, and whether the two final ``model.pt`` weights are equal (max abs difference).
+Each round runs the train stage of both checkouts back-to-back (order alternating between rounds), each with
+its own code and params.yaml (and the ``--set`` overrides; ``--new-set`` only for this one), from this
+repository's root on the same frames and pair manifest, with fresh output and checkpoint folders (nothing
+resumed). Reported per round and as medians: the command's wall time (process start to exit: imports, data
+loading, every step, checkpoints, the final write), the run's own ``train_seconds`` (the step loop),
+the speed-up old / new, the largest difference between the old and the new run's final depth weights, and
+between each new run's and the first new run's (0 when the runs are bit-identical: same thread counts).
 """
 
 from __future__ import annotations
@@ -28,15 +29,19 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def run_stage(checkout: Path, args, overrides: list[str], out: Path) -> dict:
-    cmd = [sys.executable, "-m", "stages", "train", "--dataset", args.dataset, "--frames", str(args.frames.resolve()),
-           "--pairs", str(args.pairs.resolve()), "--out", str(out / "model"), "--checkpoints", str(out / "ckpt"),
-           "--metrics", str(out / "metrics.json"), "--set", f"train.profile={args.profile}"]
+    # the checkout's own `promptmono` and params.yaml, run from this repository's root (manifests hold paths
+    # relative to it)
+    launch = f"import sys; sys.path.insert(0, {str(checkout)!r}); from stages.cli import main; main()"
+    cmd = [sys.executable, "-c", launch, "train", "--dataset", args.dataset, "--frames", str(args.frames),
+           "--pairs", str(args.pairs), "--out", str(out / "model"), "--checkpoints", str(out / "ckpt"),
+           "--metrics", str(out / "metrics.json"), "--params", str(checkout / "params.yaml"),
+           "--set", f"train.profile={args.profile}"]
     for o in overrides:
         cmd += ["--set", o]
     env = os.environ | {"PYTHONPATH": str(checkout)}
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=checkout, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, cwd=REPO, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     metrics = json.loads((out / "metrics.json").read_text())
     return {"wall_s": round(wall, 1), "train_seconds": metrics["train_seconds"], "steps": metrics["steps"],
@@ -74,6 +79,8 @@ def main() -> None:
                       f"threads {m['threads']}, load {m['load_1min']:.2f}", flush=True)
             runs["new"][-1]["max_abs_weight_diff_to_old"] = weights_difference(runs["old"][-1]["model"],
                                                                                 runs["new"][-1]["model"])
+            runs["new"][-1]["max_abs_weight_diff_to_first_new"] = weights_difference(runs["new"][0]["model"],
+                                                                                      runs["new"][-1]["model"])
     summary = {}
     for key in ("wall_s", "train_seconds"):
         old = statistics.median(m[key] for m in runs["old"])

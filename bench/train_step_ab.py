@@ -19,9 +19,10 @@ new gradient is farther from a float64 run of the new code than 3x the old float
 :func:`relative_differences`: a near-cancelling bias gradient is only good to ~1e-2 in float32 itself).
 
 Variants: ``baseline`` (Monodepth2 decoder, no L_sd: loss.sd_weight 0) and ``full`` (GCPA and L_sd on,
-the default params). ``--new-options`` switch on, for the new side only, what ``train.*`` offers:
-channels_last (CPU), compile (``train.compile``), bf16 (``train.cpu_bf16``; compared with its own
-tolerance, reported, not asserted).
+the default params). ``--new-options`` switch on, for the new side only: ``bf16`` (the bf16 autocast of
+``train.cpu_bf16``), ``channels_last`` (the memory format ``train.cpu_bf16`` trains in), ``compile``
+(``torch.compile`` of the depth net; not a training option). Their differences are reported like the
+float32 ones; the equality verdicts are for float32.
 """
 
 from __future__ import annotations
@@ -100,9 +101,7 @@ class Worker:
             to_channels_last(self.net)
             self.batch["hard"] = self.batch["hard"].contiguous(memory_format=torch.channels_last)
         if "compile" in options:
-            from pipeline.train.acceleration import compiled
-
-            self.train_net = compiled(self.net)
+            self.train_net = torch.compile(self.net)
         self.optimizer = torch.optim.Adam([p for p in self.net.parameters() if p.requires_grad], lr=1e-4)
         self.steps = 0
 
@@ -110,7 +109,8 @@ class Worker:
         from pipeline.train.step import training_losses
 
         torch = self.torch
-        net, batch = net or self.train_net, batch or self.batch
+        net = self.train_net if net is None else net
+        batch = self.batch if batch is None else batch
         autocast = torch.autocast("cpu", dtype=torch.bfloat16) if "bf16" in self.options else nullcontext()
         gen = torch.Generator().manual_seed(self.steps)
         with autocast:

@@ -165,3 +165,4 @@ def test_warp_all_is_every_source_warped_with_every_depth():
         for n, slot in enumerate(SOURCES):
             expected = warp(batch["easy"][:, slot], depths[i], poses[slot], batch["K"], batch["inv_K"])[0]
             assert torch.allclose(got[i, n], expected, atol=1e-6)
+

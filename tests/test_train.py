@@ -253,7 +253,11 @@ def test_train_stage_writes_model_summary_and_checkpoint(first_run):
     assert summary["steps"] == 6 and len(summary["curve"]) == 6 and summary["pose_source"] in ("learned", "gt")
     assert (first_run / "ckpt" / "last.pt").is_file()
     assert (first_run / "out" / "dvclive" / "metrics.json").is_file()
-    assert json.loads((first_run / "metrics.json").read_text())["steps"] == 6
+    metrics = json.loads((first_run / "metrics.json").read_text())
+    assert metrics["steps"] == 6
+    # the thread counts the run used are in the stage metrics (TINY_TRAIN pins train.threads=1), not in the
+    # cached train.json: they change float rounding, not what the run is
+    assert metrics["threads"] == {"0": 1} and "threads" not in summary
 
 
 def test_two_runs_with_the_same_params_give_identical_weights(runner, tiny_robotcar, first_run, tmp_path):

@@ -305,7 +305,9 @@ def _amp(params: Params, device: torch.device) -> bool:
 
 
 def _channels_last(params: Params, device: torch.device) -> bool:
-    return device.type == "cuda" and params.train.amp
+    """channels_last with bf16 autocast (CUDA ``amp``, CPU ``cpu_bf16``): faster there; in float32 on CPU it
+    changes gradients by ~1e-3 relative for ~1.1x (bench/train_step_ab.py), so float32 runs keep NCHW."""
+    return _amp(params, device)
 
 
 def _make_loader(params: Params, data: TrainingData, start: int, info, device: torch.device) -> DataLoader:

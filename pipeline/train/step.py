@@ -5,6 +5,9 @@
   computation"), only when L_sd is on and the batch holds a translated sample. By default that pass
   leaves BatchNorm's running statistics untouched (``loss.sd_easy_batchnorm: batch``): otherwise switching
   L_sd on would also move the evaluated model's statistics towards the easy (day) batches.
+- Photometric loss: :func:`multiscale_photometric`, the values of the per-scale, per-source procedure below
+  with the work shared between scales and sources (tests/test_step_speed_equivalence.py holds the plain
+  version it is checked against).
 - Poses ``T_{t->t'}`` come from the easy target and source frames (§3.2.2): the Monodepth2 pose net on
   the jittered easy frames (pairs in time order; the source-before-target transform is inverted), or
   the dataset's poses when ``pose.source: gt``.
