@@ -314,6 +314,45 @@ stages:
         - metrics/translate_test/${key}.json:
             cache: false
 
+  gan_translate_day_test:
+    # The day-clear TEST targets translated to night / rain with G_A (the generator of the training translations),
+    # same relative paths as the frames; evaluate scores them against the day GT as night_translated /
+    # day-rain_translated beside the rendered conditions (the transfer gap), only with eval.translated_day_test=true.
+    # With it false (the default) the stage writes only the record that nothing was translated (seconds).
+    foreach: ${translation.targets}
+    do:
+      desc: Translate ${item.dataset} day test images to ${item.target} with G_A (scored against the day GT; the transfer gap).
+      cmd: python -m stages gan translate-day-test --dataset ${item.dataset} --target ${item.target} --checkpoint models/cyclegan/${key}/latest_net_G_A.pth --frames data/interim/${item.dataset} --out data/translated/day-test/${item.dataset}/${item.target} --metrics metrics/translate_day_test/${key}.json
+      deps:
+        - models/cyclegan/${key}
+        - data/interim/${item.dataset}/frames.parquet
+        - data/interim/${item.dataset}/images
+        - pipeline/models/cyclegan.py
+        - pipeline/models/checkpoint.py
+        - pipeline/translation/translate.py
+        - pipeline/translation/domains.py
+        - pipeline/translation/images.py
+        - pipeline/data/images.py
+        - pipeline/data/samples.py
+        - pipeline/data/manifest.py
+        - pipeline/data/errors.py
+        - pipeline/utils/atomic.py
+        - pipeline/utils/hashing.py
+        - pipeline/config/schema.py
+        - pipeline/config/loader.py
+        - pipeline/config/translation.py
+        - pipeline/config/evaluation.py
+        - stages/gan_translate_day_test.py
+      params:
+        - translation.source
+        - translation.translate_batch_size
+        - eval.translated_day_test
+      outs:
+        - data/translated/day-test/${item.dataset}/${item.target}
+      metrics:
+        - metrics/translate_day_test/${key}.json:
+            cache: false
+
   gan_score:
     # The translation score (headline figure of a GAN): translated day test frames against the SAME frames
     # rendered under the target condition (paired renders), beside the identity and a histogram-match
@@ -516,13 +555,14 @@ stages:
     foreach: [robotcar, nuscenes]
     do:
       desc: Depth metrics of the trained ${item} model on the test frames (paper Tables 1-2) + flat / mean-depth baselines.
-      cmd: python -m stages evaluate --dataset ${item} --frames data/interim/${item} --model models/promptmono/${item}/model.pt --test-time-translations data/translated/test-time/${item} --metrics metrics/${item}.json --report reports/${item}.md --qualitative reports/${item}_qualitative.png --bins-csv reports/${item}_abs_rel_by_distance.csv --per-image reports/${item}_per_image.csv
+      cmd: python -m stages evaluate --dataset ${item} --frames data/interim/${item} --model models/promptmono/${item}/model.pt --test-time-translations data/translated/test-time/${item} --translated-day-test data/translated/day-test/${item} --metrics metrics/${item}.json --report reports/${item}.md --qualitative reports/${item}_qualitative.png --bins-csv reports/${item}_abs_rel_by_distance.csv --per-image reports/${item}_per_image.csv
       deps:
         - models/promptmono/${item}/model.pt
         - data/interim/${item}/frames.parquet
         - data/interim/${item}/images
         - data/interim/${item}/gt
         - data/translated/test-time/${item}
+        - data/translated/day-test/${item}   # read only with eval.translated_day_test=true (the transfer gap)
         - pipeline/evaluation/__init__.py
         - pipeline/evaluation/bootstrap.py
         - pipeline/evaluation/clusters.py
@@ -536,6 +576,7 @@ stages:
         - pipeline/evaluation/report.py
         - pipeline/evaluation/testset.py
         - pipeline/evaluation/test_time.py
+        - pipeline/evaluation/translated.py
         - pipeline/models/resnet.py
         - pipeline/models/encoder.py
         - pipeline/models/depth_decoder.py
@@ -575,6 +616,7 @@ stages:
         - eval.bootstrap_resamples
         - eval.bootstrap_seed
         - eval.test_time_translation
+        - eval.translated_day_test
       outs:
         - reports/${item}.md:
             cache: false

@@ -411,6 +411,11 @@ eval:
   bootstrap_seed: 0                   # with the condition and cap: reruns give the same intervals
   test_time_translation: false        # true: night / rain test images translated back to day first (stage
                                       # gan_translate_test, G_B): Table 1's Monodepth2 + CycleGAN with train.data=day
+  translated_day_test: false          # true: also score the day test frames translated to night / rain by the
+                                      # GAN's G_A (stage gan_translate_day_test) against their own day GT, as
+                                      # night_translated / day-rain_translated beside the rendered conditions
+                                      # (the transfer gap, docs/evaluation.md); false: that stage only writes a
+                                      # record. Off by default: it costs about one gan_translate_test per GAN
 
 realism:
   # How hard the synthetic world is, from paired renders (one frame rendered under several conditions;

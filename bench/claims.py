@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import yaml
+from scipy import stats
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -53,7 +54,9 @@ from pipeline.config.loader import load_params  # noqa: E402
 from pipeline.evaluation.claims import (  # noqa: E402
     ROLES,
     UNKNOWN_SEED,
+    Claim,
     ClaimResult,
+    Comparison,
     ComparisonResult,
     evaluate_claims,
     paper_claims,
@@ -69,21 +72,30 @@ from pipeline.evaluation.experiments import (  # noqa: E402
 from pipeline.evaluation.verdict import MIN_CLUSTERS, Estimate, describe  # noqa: E402
 from pipeline.models.summary import parameter_summary  # noqa: E402
 
-#: dataset -> role -> experiment: RobotCar the b-t* runs, nuScenes the b-ns-* reruns on the bench world with
-#: 24 training scenes per condition (experiments/bench_claims.sh)
+#: rows beyond the paper's (RobotCar): L_sd with the easy pass updating BatchNorm's running statistics (the former
+#: behaviour), the baseline without the pretrained encoder, and the paper's regime (learned poses, self-teacher)
+EXTRA_ROLES = ("with_sd_bn_update", "baseline_scratch", "baseline_learned", "full_learned")
+ALL_ROLES = ROLES + EXTRA_ROLES
+#: dataset -> role -> experiment (experiments/table3.sh names them; every name also takes its -s<seed> runs)
 DEFAULT_ROLES = {
     "robotcar": {"md2_day": "b-t1-md2-day", "md2_cyclegan": "b-t1-md2-cyclegan", "baseline": "b-t3-baseline",
-                 "with_sd": "b-t3-with-sd", "with_gcpa": "b-t3-with-gcpa", "full": "b-t3-full"},
+                 "with_sd": "b-t3-with-sd", "with_gcpa": "b-t3-with-gcpa", "full": "b-t3-full",
+                 "with_sd_bn_update": "b-t3-with-sd-bn-update", "baseline_scratch": "b-t3-baseline-scratch",
+                 "baseline_learned": "b-t3-baseline-learned", "full_learned": "b-t3-full-learned"},
     "nuscenes": {"baseline": "b-ns-baseline", "with_sd": "b-ns-with-sd", "with_gcpa": "b-ns-with-gcpa",
                  "full": "b-ns-full"},
 }
 LABELS = {"md2_day": "Monodepth2, day only (Table 1)",
           "md2_cyclegan": "Monodepth2 + CycleGAN: the day model on night images translated to day (Table 1)",
           "baseline": "Baseline: day + translated images (Table 3)",
-          "with_sd": "w/ L_sd (Table 3)", "with_gcpa": "w/ GCPA (Table 3)", "full": "Full (Tables 1, 3)"}
+          "with_sd": "w/ L_sd (Table 3)", "with_gcpa": "w/ GCPA (Table 3)", "full": "Full (Tables 1, 3)",
+          "with_sd_bn_update": "w/ L_sd, easy pass updating BatchNorm statistics (former behaviour)",
+          "baseline_scratch": "Baseline from scratch (no pretrained encoder)",
+          "baseline_learned": "Baseline, learned poses (the paper's regime)",
+          "full_learned": "Full, learned poses, self-teacher (the paper's regime)"}
 #: stage targets of the rows queued for one dataset only (shown in their command lines)
 DEFAULT_TARGETS = {
-    "robotcar": {"md2_day": "train@robotcar evaluate@robotcar", "md2_cyclegan": "train@robotcar evaluate@robotcar"},
+    "robotcar": {r: "train@robotcar evaluate@robotcar" for r in ALL_ROLES},
     "nuscenes": {r: "train@nuscenes evaluate@nuscenes" for r in ("baseline", "with_sd", "with_gcpa", "full")},
 }
 DATASETS = {"robotcar": {"day": "day", "cap": 60}, "nuscenes": {"day": "day-clear", "cap": 80}}
@@ -303,6 +315,67 @@ def claim_json(r: ClaimResult) -> dict:
                             for c in r.results]}
 
 
+def diagnostic_claims(conditions: list[str]) -> list[Claim]:
+    """Comparisons of the rows in :data:`EXTRA_ROLES` with the Table 3 rows they vary, per condition; each reads
+    as "x is better than y" like the paper's claims."""
+    claims = []
+    for cond in conditions:
+        claims += [
+            Claim(f"bn_untouched_helps_{cond}",
+                  f"L_sd with BatchNorm untouched by the easy pass beats L_sd with it updated at {cond} (how much "
+                  "of L_sd's effect was the running statistics)",
+                  (Comparison("with_sd", cond, y="with_sd_bn_update"),)),
+            Claim(f"pretrained_encoder_helps_{cond}",
+                  f"The shared pretrained encoder helps the baseline at {cond}",
+                  (Comparison("baseline", cond, y="baseline_scratch"),)),
+            Claim(f"dataset_poses_help_{cond}",
+                  f"The baseline with the dataset's poses beats the baseline with learned poses at {cond}",
+                  (Comparison("baseline", cond, y="baseline_learned"),)),
+            Claim(f"full_beats_baseline_learned_{cond}",
+                  f"In the paper's regime (learned poses, self-teacher) Full beats the baseline at {cond}",
+                  (Comparison("full_learned", cond, y="baseline_learned"),)),
+        ]
+    return claims
+
+
+def design_sensitivity(results: list[ClaimResult], confidence: float, power: float = 0.8) -> list[dict]:
+    """For every paired comparison of two trained rows that was run: the interval's half-width (a difference
+    smaller than it cannot be decided by this design) and the smallest true difference the design decides with
+    probability ``power`` under the rule's own t interval: ``(t_{1-a/2, df} + t_{power, df}) * se``, from the
+    comparison's own se and df (seed and cluster components as estimated)."""
+    out, seen = [], set()
+    for r in results:
+        for c in r.results:
+            e = c.estimate
+            key = (c.comparison.describe(), c.metric)
+            if not c.comparison.paired or key in seen or not np.isfinite(e.se) or not np.isfinite(e.df):
+                continue
+            seen.add(key)
+            t_level = float(stats.t.ppf(0.5 + confidence / 2, e.df))
+            t_power = float(stats.t.ppf(power, e.df))
+            out.append({"comparison": c.comparison.describe(), "metric": c.metric, "seeds": e.seeds,
+                        "clusters": e.clusters, "difference": e.mean, "se": e.se, "df": e.df,
+                        "half_width": t_level * e.se, "power": power,
+                        "smallest_decided_difference": (t_level + t_power) * e.se,
+                        "seed_share_of_variance": (_finite(e.seed_variance / e.se ** 2)
+                                                   if e.seeds > 1 and e.se > 0 else None)})
+    return out
+
+
+def sensitivity_lines(rows: list[dict], confidence: float) -> list[str]:
+    lines = [f"Per paired comparison (abs_rel): the {100 * confidence:g} % interval's half-width (a smaller "
+             "difference cannot be decided), the smallest true difference decided with probability "
+             f"{100 * rows[0]['power']:g} % (from its own standard error and degrees of freedom), and the share of "
+             "the variance that comes from training seeds (empty with one seed, whose interval leaves it out).", "",
+             "| comparison | seeds | clusters | difference | half-width | smallest decided (80 %) | seed share |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        share = f"{100 * r['seed_share_of_variance']:.0f} %" if r["seed_share_of_variance"] is not None else ""
+        lines.append(f"| {r['comparison']} | {r['seeds']} | {r['clusters']} | {r['difference']:+.4f} | "
+                     f"{r['half_width']:.4f} | {r['smallest_decided_difference']:.4f} | {share} |")
+    return lines
+
+
 def claims_intro(dataset: str, cap: str, clusters: dict[str, int], cfg, confidence: float) -> list[str]:
     unit = cluster_unit(dataset, cfg.eval.cluster_stretch_m, cfg.eval.cluster_fallback_frames)
     counts = ", ".join(f"{c} {n}" for c, n in clusters.items())
@@ -327,7 +400,7 @@ def dataset_section(source, dataset: str, rows: dict[str, list[dict]], base_para
                     targets: dict[str, str], confidence: float) -> tuple[list[str], dict]:
     spec = DATASETS[dataset]
     cap = f"{spec['cap']}m"
-    present = {role: [r for r in rows[role] if scored_by(r, dataset)] for role in ROLES if role in rows}
+    present = {role: [r for r in rows[role] if scored_by(r, dataset)] for role in ALL_ROLES if role in rows}
     skipped = sorted(r["name"] for role in rows for r in rows[role] if not scored_by(r, dataset))
     present = {role: runs for role, runs in present.items() if runs}
     out: dict = {"dataset": dataset, "cap_m": spec["cap"], "rows": {}, "skipped": skipped}
@@ -357,6 +430,18 @@ def dataset_section(source, dataset: str, rows: dict[str, list[dict]], base_para
                               confidence=confidence)
     lines += [""] + claims_intro(dataset, cap, clusters, cfg, confidence) + claim_lines(results, confidence)
     out["claims"] = [claim_json(r) for r in results]
+    diagnostics = [c for c in evaluate_claims(diagnostic_claims([spec["day"], *challenging]), tables, spec["cap"],
+                                              confidence=confidence) if c.results]
+    if diagnostics:
+        lines += ["", f"### {dataset}: beyond the paper's claims", "",
+                  "The same rule on the rows the paper has no counterpart of: what the former BatchNorm behaviour of "
+                  "L_sd's easy pass did, what the shared pretrained encoder gives, and the paper's own regime "
+                  "(learned poses, the depth net as its own teacher).", ""] + claim_lines(diagnostics, confidence)
+        out["diagnostics"] = [claim_json(r) for r in diagnostics]
+    sensitivity = design_sensitivity(results, confidence)
+    if sensitivity:
+        lines += ["", f"### {dataset}: what this design can decide", ""] + sensitivity_lines(sensitivity, confidence)
+        out["sensitivity"] = sensitivity
     cost = shared_cost(first, dataset)
     out["shared_cost_seconds"] = cost
     if cost:
@@ -442,9 +527,11 @@ def header(runs: dict[str, dict], rows: dict[str, dict[str, list[dict]]]) -> lis
             "`reports/bench_claims_notes.md`).", "",
             f"- World: synthetic profile {', '.join(values('synth.profile'))} (params.yaml `synth.profiles`), RobotCar "
             f"test stride {', '.join(values('extract.robotcar.test_stride'))}.",
-            f"- Training: profile {', '.join(profile)} ({', '.join(str(s) for s in steps)} steps, from scratch: no "
-            f"ImageNet weights); runs per row: {', '.join(map(str, per_row))}; train.seed "
-            f"{', '.join(values(SEED_PARAM))}.",
+            f"- Training: profile {', '.join(profile)} ({', '.join(str(s) for s in steps)} steps); encoder start "
+            f"`model.init` {', '.join(values('model.init'))} (pretrained: the dataset's one shared encoder, "
+            "Monodepth2 on day images for pretrain.steps_factor x a row's steps, docs/pretraining.md, standing in for "
+            "the paper's ImageNet weights; scratch: random); runs per row: "
+            f"{', '.join(map(str, per_row))}; train.seed {', '.join(values(SEED_PARAM))}.",
             "- Poses: " + "; ".join(pose_text.get(p, p) for p in poses) + (
                 ". Labelled as such: the learned regime learns day depth on RobotCar but its night depth is worse than "
                 "with dataset poses (reports/bench_selfsup.md), which would confound every night claim."
@@ -463,8 +550,9 @@ def parse_roles(items: list[str], ap: argparse.ArgumentParser) -> dict[str, dict
         spec, _, names = item.partition("=")
         dataset, _, role = spec.rpartition(":")
         listed = [n for n in names.split(",") if n]
-        if role not in ROLES or not listed or (dataset and dataset not in DATASETS):
-            ap.error(f"--role {item!r}: expected [DATASET:]ROLE=EXPERIMENT[,EXPERIMENT...] with ROLE one of {ROLES} "
+        if role not in ALL_ROLES or not listed or (dataset and dataset not in DATASETS):
+            ap.error(f"--role {item!r}: expected [DATASET:]ROLE=EXPERIMENT[,EXPERIMENT...] with ROLE one of "
+                     f"{ALL_ROLES} "
                      f"and DATASET one of {tuple(DATASETS)}")
         for ds in ([dataset] if dataset else DATASETS):
             roles[ds][role] = listed
@@ -497,7 +585,7 @@ def load_rows(source, roles: dict[str, dict[str, list[str]]]) -> tuple[dict, dic
 def commands(sections: dict) -> list[str]:
     out, seen = [], set()
     for sec in sections.values():
-        for role in ROLES:
+        for role in ALL_ROLES:
             for run in (sec.get("rows", {}).get(role) or {}).get("runs", []):
                 if run["experiment"] not in seen:
                     seen.add(run["experiment"])
@@ -508,7 +596,8 @@ def commands(sections: dict) -> list[str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--role", action="append", default=[], metavar="[DATASET:]ROLE=EXP[,EXP...]",
-                    help=f"experiments of a role ({', '.join(ROLES)}), for both datasets or one (nuscenes:full=EXP); "
+                    help=f"experiments of a role ({', '.join(ALL_ROLES)}), for both datasets or one "
+                         "(nuscenes:full=EXP); "
                          f"each name also takes its NAME-s<seed> runs; defaults: {DEFAULT_ROLES}")
     ap.add_argument("--from", dest="from_folder", type=Path, default=None,
                     help="read the runs from this folder (written by --export) instead of the experiment refs")

@@ -10,6 +10,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="$PWD/.venv/bin:$PATH"
 B=(-S synth.profile=bench -S extract.robotcar.test_stride=10 -S train.profile=bench)
+# every row is also scored on the day test frames translated to night / rain by the GAN (the transfer gap,
+# docs/evaluation.md); only the stages gan_translate_day_test and evaluate track the param
+B+=(-S eval.translated_day_test=true)
 if [[ -z "${SKIP_QUEUE:-}" ]]; then
   # RobotCar (both datasets are run; bench/claims.py reads RobotCar from these rows)
   dvc exp run --queue -n b-t3-full      "${B[@]}" -S model.gcpa=true  -S loss.sd_weight=4

@@ -16,6 +16,7 @@ from stages import (
     gan_score,
     gan_train,
     gan_translate,
+    gan_translate_day_test,
     gan_translate_test,
     pairs,
     predict,
@@ -32,8 +33,8 @@ from stages.help_markup import PlaceholderSafeGroup
 
 app = typer.Typer(
     name="promptmono",
-    help="PromptMono pipeline stages (each is also a DVC stage in dvc.yaml). "
-    "Every command reads params.yaml (--params) and accepts --set key=value overrides.",
+    help="PromptMono pipeline stages (each is also a DVC stage in dvc.yaml) and the tools around them. "
+    "The commands that read params.yaml take --params and --set key=value overrides (dvc exp run -S syntax).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_show_locals=False,
@@ -46,12 +47,14 @@ app.command("synth-paired")(synth.synth_paired)
 app.command("show-metrics")(show.show_metrics)
 app.add_typer(extract.app, name="extract")
 gan = typer.Typer(
-    help="CycleGAN translation of day-clear training images into night / rain (paper Eq. 4), and of test images "
-    "back to day (Table 1, Monodepth2 + CycleGAN).", no_args_is_help=True
+    help="CycleGAN translation of day-clear training images into night / rain (paper Eq. 4), of test images "
+    "back to day (Table 1, Monodepth2 + CycleGAN), and of day test images into night / rain (the transfer gap).",
+    no_args_is_help=True
 )
 gan.command("train")(gan_train.train)
 gan.command("translate")(gan_translate.translate)
 gan.command("translate-test")(gan_translate_test.translate_test)
+gan.command("translate-day-test")(gan_translate_day_test.translate_day_test)
 gan.command("score")(gan_score.score)
 app.add_typer(gan, name="gan")
 app.command("pairs")(pairs.pairs)

@@ -24,6 +24,7 @@ def metrics_document(result) -> dict:
         "intervals": result.intervals,
         **({"pose": result.pose} if result.pose else {}),
         **({"test_time_translation": result.test_time_translation} if result.test_time_translation else {}),
+        **({"translated_day_test": result.translated_day_test} if result.translated_day_test else {}),
         **({"prompt": result.prompt} if result.prompt else {}),
     }
 
@@ -57,6 +58,11 @@ def evaluate(
         typer.Option(help="Day translations of the challenging test images (data/translated/test-time/DATASET, "
                           "stage gan_translate_test); read only with eval.test_time_translation=true."),
     ] = None,
+    translated_day_test: Annotated[
+        Optional[Path],
+        typer.Option(help="Day test images translated to night / rain by the GAN's G_A (data/translated/day-test/"
+                          "DATASET, stage gan_translate_day_test); read only with eval.translated_day_test=true."),
+    ] = None,
     data_label: Annotated[
         Optional[str], typer.Option(help="What the frames are, for the report's 'ours (this run, ...)' rows.")
     ] = None,
@@ -75,7 +81,10 @@ def evaluate(
     like the paper's tables with the published numbers beside ours, a qualitative figure and a
     per-distance abs_rel CSV. With `eval.test_time_translation: true` the night (and rain) test images are
     replaced by their day translations from --test-time-translations first: paper Table 1's
-    "Monodepth2 + CycleGAN" row when the model was trained on day images only (`train.data: day`).
+    "Monodepth2 + CycleGAN" row when the model was trained on day images only (`train.data: day`). With
+    `eval.translated_day_test: true` the day test images translated to each challenging condition by its GAN
+    (--translated-day-test) are scored too, against the day GT, as `night_translated` (`day-rain_translated`):
+    beside the rendered conditions, the gap between the two is the translation's.
 
     In the repository root, the path options left out are those dvc.yaml's stage evaluate@DATASET passes
     (--per-image only when given): `promptmono evaluate --dataset robotcar` runs that stage's command."""
@@ -91,13 +100,15 @@ def evaluate(
     paths = stage_defaults_or_fail(
         "evaluate", dataset,
         {"--frames": frames, "--model": model, "--metrics": metrics_out, "--report": report,
-         "--qualitative": qualitative, "--bins-csv": bins_csv, "--test-time-translations": test_time_translations},
+         "--qualitative": qualitative, "--bins-csv": bins_csv, "--test-time-translations": test_time_translations,
+         "--translated-day-test": translated_day_test},
         required=("--frames", "--model", "--metrics", "--report", "--qualitative", "--bins-csv"))
-    frames, model, metrics_out, report, qualitative, bins_csv, test_time_translations = paths.values()
+    frames, model, metrics_out, report, qualitative, bins_csv, test_time_translations, translated_day_test = \
+        paths.values()
     cfg = load(params, set_).eval
     try:
         result = run_evaluation(model, frames, dataset, cfg, device=device, progress=True, log=typer.echo,
-                                test_time_dir=test_time_translations)
+                                test_time_dir=test_time_translations, translated_dir=translated_day_test)
     except (ConfigError, DataError, ManifestError, ProtocolError, CheckpointError, DeviceError) as e:
         fail(str(e))
     label = data_label or str(frames)  # the report gives each condition's own test-frame count

@@ -21,6 +21,8 @@ gpu-figures                 bench/results/gpu_check.json, or "unmeasured" while 
 synthetic-realism           metrics/synthetic.json (default profile) and reports/bench_synthetic_realism.json (the
                             bench profile's synth-check output) ``realism``, beside the goals of REALISM_GOALS
 model-parameters, gcpa-*    the networks params.yaml's ``model`` describes, built with random weights
+gan-parameters-*            the CycleGAN generator and discriminator of params.yaml's ``translation.profiles``
+                            entry (faithful, demo), built with random weights
 ==========================  =====================================================================================
 """
 
@@ -413,6 +415,27 @@ def gcpa_attention_part(s: Sources) -> str:
     return _n(sum(v for k, v in b.items() if k not in ("prompts", "cgpb")))
 
 
+def gan_parameter_counts(s: Sources, profile: str) -> tuple[int, int]:
+    """(generator, discriminator) parameters of the CycleGAN that ``translation.profiles.<profile>`` describes."""
+    from pipeline.config import load_params
+    from pipeline.models.cyclegan import NLayerDiscriminator, ResnetGenerator, count_parameters
+
+    def build() -> tuple[int, int]:
+        gan = load_params(s.root / "params.yaml").translation.selected(profile)
+        return (count_parameters(ResnetGenerator(gan.ngf, gan.n_blocks)),
+                count_parameters(NLayerDiscriminator(gan.ndf, gan.n_layers_d)))
+
+    return s.once(f"gan_parameters:{profile}", build)
+
+
+def gan_parameters(profile: str) -> Callable[[Sources], str]:
+    """The generator of block ``gan-parameters-<profile>``: ``G + D`` parameter counts."""
+    def figure(s: Sources) -> str:
+        return " + ".join(_n(n) for n in gan_parameter_counts(s, profile))
+
+    return figure
+
+
 GENERATORS: dict[str, Callable[[Sources], str]] = {
     "demo-depth": demo_depth,
     "demo-test-sets": demo_test_sets,
@@ -433,6 +456,8 @@ GENERATORS: dict[str, Callable[[Sources], str]] = {
     "synthetic-realism": synthetic_realism,
     "model-parameters": model_parameters,
     "gcpa-attention-part": gcpa_attention_part,
+    "gan-parameters-faithful": gan_parameters("faithful"),
+    "gan-parameters-demo": gan_parameters("demo"),
 }
 
 

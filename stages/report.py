@@ -35,7 +35,8 @@ def report(
         typer.Option(help="Also compare every other configuration with this experiment's, image by image: the "
                      "difference of abs_rel and a1 per condition and cap with the verdict of "
                      "pipeline/evaluation/verdict.py (a t interval over seeds x clusters of test images at "
-                     "eval.confidence; runs named NAME-s<seed> are the seeds of NAME, paired by train.seed)."),
+                     "eval.confidence; runs named NAME-s<seed> are the seeds of NAME, paired by train.seed). Where the "
+                     "compared runs are single seeds, every label says that training noise is not in the interval."),
     ] = None,
     per_image: Annotated[
         str, typer.Option(help="Per-image metrics CSV of each experiment's commit ({dataset} is replaced).")
@@ -49,8 +50,9 @@ def report(
 ) -> None:
     """Write one table with a row per experiment: the ablation switches (train.data, model.gcpa,
     model.prompt, model.cgpb, loss.sd_weight, ...) and abs_rel / a1 per dataset, condition and cap,
-    followed by the workspace's trivial baselines (flat and mean depth, median-scaled).
-    Queue the paper's ablations with `experiments/ablations.sh`, run them, then call this."""
+    followed by the workspace's trivial baselines (flat and mean depth, median-scaled); with --baseline NAME,
+    the paired differences of every other configuration from NAME's and their verdicts (better / worse / cannot be
+    decided). Queue the paper's ablations with `experiments/ablations.sh`, run them, then call this."""
     import json
 
     from pipeline.evaluation.experiments import comparison_markdown, dvc_exp_show, experiment_rows
@@ -58,6 +60,7 @@ def report(
 
     if not exps:
         fail("nothing to report: pass --exps")
+    cfg = load(params, set_).eval  # a bad param stops the command before dvc runs
     try:
         show = json.loads(show_json.read_text()) if show_json else dvc_exp_show(["-A"] if all_commits else [])
     except (OSError, ValueError, RuntimeError) as e:
@@ -74,8 +77,7 @@ def report(
     text = "# Experiments\n\nFrom `dvc exp show --json`; metrics are this repository's synthetic-world figures " \
            "unless the params point at real data.\n\n" + comparison_markdown(rows)
     if baseline:
-        text += "\n## Paired comparisons\n\n" + _paired_section(rows, baseline, per_image, frames,
-                                                               load(params, set_).eval, dataset)
+        text += "\n## Paired comparisons\n\n" + _paired_section(rows, baseline, per_image, frames, cfg, dataset)
     atomic_write_text(out, text)
     typer.echo(text)
 

@@ -66,7 +66,7 @@ def test_paired_one_seed_hand_computed_holds_with_the_one_seed_label():
     assert r.estimate.df == 4 and r.estimate.clusters == 5 and r.estimate.seeds == 1
     half = stats.t.ppf(0.975, 4) * se  # 2.776 * 0.00316 = 0.00878
     assert (r.estimate.low, r.estimate.high) == pytest.approx((-0.02 - half, -0.02 + half))
-    assert r.verdict == HOLDS and r.label == "holds (one seed: test-set noise only)"
+    assert r.verdict == HOLDS and r.label == "holds (one seed: training noise is not in the interval)"
     assert r.secondary["a1"].mean == pytest.approx(0.02)  # a1 = 0.8 - abs_rel: evidence, the mirror image
     assert r.per_seed() == "seed unknown -0.0200"
 
@@ -107,7 +107,7 @@ def test_unpaired_hand_computed_day_trained_model_worse_at_night():
     low, high, df = _t_interval(mean, parts)
     assert r.estimate.mean == pytest.approx(0.21) and df == 4
     assert (r.estimate.low, r.estimate.high) == pytest.approx((low, high))
-    assert r.verdict == HOLDS and r.label == "holds (one seed: test-set noise only)"
+    assert r.verdict == HOLDS and r.label == "holds (one seed: training noise is not in the interval)"
     r = compare_one(Comparison("md2_day", "day", than="night"), {"md2_day": table}, 60, "abs_rel", (), 0.95)
     assert r.verdict == DOES_NOT_HOLD
 
@@ -117,10 +117,12 @@ def test_fewer_than_five_clusters_cannot_be_decided_however_clear_the_difference
     tables = {"base": _table({"night": base}, per_cluster=10), "full": _table({"night": base - 0.05}, per_cluster=10)}
     r = compare_one(Comparison("full", "night", y="base"), tables, 60, "abs_rel", (), 0.95)
     assert r.estimate.clusters == 4 and r.estimate.mean == pytest.approx(-0.05)
-    assert r.verdict == UNDECIDED and r.label == "cannot be decided (4 clusters < 5)"
+    assert r.verdict == UNDECIDED
+    assert r.label == "cannot be decided (4 clusters < 5; one seed: training noise is not in the interval)"
     claim = Claim("k", "Full helps", (Comparison("full", "night", y="base"),))
     (result,) = evaluate_claims([claim], tables, 60)
-    assert result.verdict == UNDECIDED and result.label == "cannot be decided (4 clusters < 5)"
+    assert result.verdict == UNDECIDED
+    assert result.label == "cannot be decided (4 clusters < 5; one seed: training noise is not in the interval)"
 
 
 def _claim_tables(full_diffs: dict[str, list[float]]) -> dict[str, pd.DataFrame]:
@@ -148,7 +150,7 @@ def test_a_claim_of_several_comparisons_holds_only_when_each_holds_and_fails_onl
         return result
 
     holds = claim_verdict([-5, -5, -5])
-    assert holds.verdict == HOLDS and holds.label == "holds (one seed: test-set noise only)"
+    assert holds.verdict == HOLDS and holds.label == "holds (one seed: training noise is not in the interval)"
     one_undecided = claim_verdict([-5, -5, -1])
     assert one_undecided.verdict == UNDECIDED
     weak_against = claim_verdict([-5, -5, 3.3])  # decided the other way at 95 %, not at 98.3 %
@@ -158,7 +160,7 @@ def test_a_claim_of_several_comparisons_holds_only_when_each_holds_and_fails_onl
     assert weak_against.verdict == UNDECIDED
     strong_against = claim_verdict([-5, -5, 5])
     assert strong_against.verdict == DOES_NOT_HOLD
-    assert strong_against.label == "does not hold (one seed: test-set noise only)"
+    assert strong_against.label == "does not hold (one seed: training noise is not in the interval)"
 
 
 def test_a_single_comparison_is_decided_at_the_claims_confidence():
@@ -316,3 +318,44 @@ def test_a_role_takes_its_name_s_seed_runs():
     available = ["full", "full-s2", "full-s10", "full-sd", "fuller-s1", "base-s0"]
     assert runs_of_names(["full"], available) == ["full", "full-s2", "full-s10"]
     assert runs_of_names(["base", "full-s2"], available) == ["base-s0", "full-s2"]
+
+
+def test_bench_claims_reports_the_rows_beyond_the_paper_and_what_the_design_can_decide(tmp_path, monkeypatch):
+    import json
+    import sys
+    from pathlib import Path
+
+    import bench.claims as bench
+
+    monkeypatch.setattr(bench, "parameter_summary", lambda model, pose: {"depth_net": 100, "prompt_breakdown": {}})
+    runs = tmp_path / "runs"
+    for name, seed, sd, effect in (("b-t3-baseline", 0, 0, 0.0), ("b-t3-baseline-s1", 1, 0, 0.0),
+                                   ("b-t3-baseline-s2", 2, 0, 0.0),
+                                   ("b-t3-with-sd", 0, 4, -0.02), ("b-t3-with-sd-s1", 1, 4, -0.03),
+                                   ("b-t3-with-sd-s2", 2, 4, -0.025),
+                                   ("b-t3-with-sd-bn-update", 0, 4, 0.01), ("b-t3-with-sd-bn-update-s1", 1, 4, 0.02),
+                                   ("b-t3-with-sd-bn-update-s2", 2, 4, 0.015)):
+        _bench_run(runs, name, seed, sd, effect)
+    out = tmp_path / "out"
+    out.mkdir()
+    monkeypatch.setattr(sys, "argv", ["claims.py", "--from", str(runs), "--out", str(out / "c.md"), "--json",
+                                      str(out / "c.json"), "--notes", str(out / "none.md"), "--params",
+                                      str(Path(__file__).resolve().parents[1] / "params.yaml")])
+    bench.main()
+    doc = json.loads((out / "c.json").read_text())["datasets"]["robotcar"]
+    assert set(doc["rows"]) == {"baseline", "with_sd", "with_sd_bn_update"}
+    (bn,) = [c for c in doc["diagnostics"] if c["key"] == "bn_untouched_helps_night"]
+    (comparison,) = bn["comparisons"]
+    # with_sd - with_sd_bn_update at night: the effects above, -0.02 - 0.01, -0.03 - 0.02, -0.025 - 0.015 (+ wobble)
+    assert comparison["seeds_paired"] == [0, 1, 2] and comparison["difference"] == pytest.approx(-0.04, abs=0.004)
+    assert bn["verdict"] == "holds"
+    # only the rows that were run: no pretrained-encoder or learned-pose comparison
+    assert not [c for c in doc["diagnostics"] if "learned" in c["key"] or "pretrained" in c["key"]]
+    sens = {r["comparison"]: r for r in doc["sensitivity"]}
+    row = next(r for k, r in sens.items() if "with_sd" in k and "baseline" in k and "night" in k)
+    claim = next(c for c in doc["claims"] if c["key"] == "sd_helps_night")["comparisons"][0]
+    low, high = claim["interval"]
+    assert row["half_width"] == pytest.approx((high - low) / 2, rel=1e-9)
+    assert row["smallest_decided_difference"] > row["half_width"] and row["seeds"] == 3
+    assert 0 <= row["seed_share_of_variance"] <= 1
+    assert "what this design can decide" in (out / "c.md").read_text()

@@ -1,5 +1,6 @@
 """The command line's paper cuts: dvc.yaml's paths as defaults, a model folder, placeholders in --help, dvc
-beside the interpreter, a typo'd param key, the baseline decoder's name in show-metrics."""
+beside the interpreter, a typo'd param key, the baseline decoder's name in show-metrics, and what report --baseline
+says of single-seed runs."""
 
 from __future__ import annotations
 
@@ -108,7 +109,7 @@ def test_evaluate_takes_the_stage_paths(repo, monkeypatch):
 
     seen = {}
 
-    def stop(model, frames, dataset, cfg, device, progress, log, test_time_dir):
+    def stop(model, frames, dataset, cfg, device, progress, log, test_time_dir, translated_dir=None):
         seen.update(model=model, frames=frames, test_time_dir=test_time_dir)
         raise DataError("stopped here")
 
@@ -269,3 +270,62 @@ def test_show_metrics_names_the_baseline_decoder(tmp_path):
     result = _invoke(["show-metrics", "--depth", "--dir", str(tmp_path)])
     assert result.exit_code == 0, result.output
     assert "prompt_module none (baseline decoder)" in result.output and "None" not in result.output
+
+
+# --- report --baseline: a label of single-seed runs says that training noise is not in its interval ----------
+
+ONE_SEED_LABEL = "one seed: training noise is not in the interval"
+
+
+def _per_image_of(shift, seed: int):
+    """A per-image table of 30 night test images in 6 clusters of 5; seed s moves every configuration alike."""
+    import numpy as np
+    import pandas as pd
+
+    base = np.linspace(0.2, 0.3, 30) + seed / 100
+    return pd.DataFrame({"frame_id": [str(1000 + i) for i in range(30)], "condition": "night", "cap_m": 60.0,
+                         "abs_rel": base + shift, "a1": 0.8 - base - shift,
+                         "cluster": [f"run/{i // 5}" for i in range(30)]})
+
+
+def _report_lines(tmp_path, runs: dict, *extra: str) -> list[str]:
+    """`promptmono report --exps --baseline base` over ``runs`` (name -> (train.seed, model.gcpa, shift)), the
+    per-image tables served in place of each experiment's commit; the lines of the written report."""
+    entries = [{"rev": f"rev-{name}", "name": name, "data": {
+        "params": {"params.yaml": {"data": {"model": {"gcpa": gcpa}, "train": {"seed": seed}}}},
+        "metrics": {"metrics/robotcar.json": {"data": {}}}}} for name, (seed, gcpa, _) in runs.items()]
+    show = tmp_path / "show.json"
+    show.write_text(json.dumps([{"rev": "main", "name": "main", "data": {}, "experiments": [{"revs": entries}]}]))
+    out = tmp_path / "experiments.md"
+    result = _invoke(["report", "--exps", "--baseline", "base", "--show-json", str(show), "--out", str(out),
+                      "--dataset", "robotcar", "--params", str(PARAMS), *extra])
+    assert result.exit_code == 0, result.output
+    return out.read_text().splitlines()
+
+
+def _row(lines: list[str], experiment: str) -> str:
+    return next(line for line in lines if line.startswith(f"| {experiment} | night | 60 m | abs_rel |"))
+
+
+def test_report_baseline_labels_of_single_seeds_say_training_noise_is_not_in_the_interval(tmp_path, monkeypatch):
+    import numpy as np
+
+    from pipeline.evaluation import experiments
+
+    wobble = np.repeat(np.random.default_rng(0).normal(0, 0.001, 6), 5)
+    flip = np.repeat(np.where(np.arange(6) % 2 == 0, 0.05, -0.05), 5)  # whole clusters gain or lose
+    runs = {"base": (0, False, 0.0), "base-s1": (1, False, 0.0),
+            "gain": (0, True, -0.02 + wobble),  # seed 0 only: paired with base's seed 0 alone
+            "coin": (0, True, flip),
+            "both": (0, True, -0.02 + wobble), "both-s1": (1, True, -0.02 - wobble)}
+    tables = {f"rev-{name}": _per_image_of(shift, seed) for name, (seed, _, shift) in runs.items()}
+    monkeypatch.setattr(experiments, "per_image_table", lambda rev, path: tables.get(rev))
+    lines = _report_lines(tmp_path, runs)
+    gain, coin, both = _row(lines, "gain"), _row(lines, "coin"), _row(lines, "both")
+    assert "| 1 x 6 (30) |" in gain and gain.endswith(f"| **better ({ONE_SEED_LABEL})** |")  # decided
+    assert "| 1 x 6 (30) |" in coin and coin.endswith(f"| cannot be decided ({ONE_SEED_LABEL}) |")  # and not
+    assert "| 2 x 6 (30) |" in both and "one seed" not in both and "training noise" not in both
+    assert any("training noise is not in its interval" in line for line in lines)  # the table's header says why
+    lines = _report_lines(tmp_path, runs, "--only", "base", "--only", "base-s1", "--only", "both",
+                          "--only", "both-s1")
+    assert "| 2 x 6 (30) |" in _row(lines, "both") and not any("training noise" in line for line in lines)

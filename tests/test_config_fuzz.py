@@ -5,7 +5,7 @@ fails); a seeded fuzz draws a few hundred bad overrides of the repository's para
 itself (wrong types, out-of-range numbers, NaN and infinity, reversed [low, high] pairs, unknown names,
 empty lists and mappings, names of things that do not exist) and asserts a one-line ConfigError that
 names the key; a subset goes through the CLI of every command that reads params.yaml (exit code 2, no
-traceback).
+traceback), and the list of those commands is checked against the CLI's own (a new command is not left out).
 """
 
 from __future__ import annotations
@@ -226,24 +226,61 @@ COMMANDS = (
     ["synth-paired", "--root", "{tmp}/raw", "--out", "{tmp}/pp"],
     ["extract", "robotcar", "--out", "{tmp}/rc"],
     ["extract", "nuscenes", "--out", "{tmp}/ns"],
+    ["extract", "index", "robotcar", "--out", "{tmp}/rc.index.json"],
+    ["extract", "index", "nuscenes", "--out", "{tmp}/ns.index.json"],
     ["gan", "train", "--dataset", "robotcar", "--target", "night", "--frames", "{tmp}/f", "--out", "{tmp}/g"],
     ["gan", "translate", "--dataset", "robotcar", "--target", "night", "--frames", "{tmp}/f",
      "--checkpoint", "{tmp}/g/generator.pt", "--out", "{tmp}/t"],
+    ["gan", "translate-test", "--dataset", "robotcar", "--target", "night", "--frames", "{tmp}/f",
+     "--checkpoint", "{tmp}/g/latest_net_G_B.pth", "--out", "{tmp}/tt"],
+    ["gan", "translate-day-test", "--dataset", "robotcar", "--target", "night", "--frames", "{tmp}/f",
+     "--checkpoint", "{tmp}/g/latest_net_G_A.pth", "--out", "{tmp}/dt"],
     ["gan", "score", "--model", "{tmp}/g", "--paired", "{tmp}/pp", "--dataset", "robotcar", "--target", "night",
      "--frames", "{tmp}/f"],
     ["pairs", "--dataset", "robotcar", "--frames", "{tmp}/f", "--translated", "{tmp}/t", "--out", "{tmp}/p"],
     ["summary"],
+    ["pretrain", "--dataset", "robotcar", "--frames", "{tmp}/f", "--out", "{tmp}/pt", "--checkpoints", "{tmp}/pc"],
     ["train", "--dataset", "robotcar", "--frames", "{tmp}/f", "--pairs", "{tmp}/p", "--out", "{tmp}/m",
      "--checkpoints", "{tmp}/c"],
     ["evaluate", "--dataset", "robotcar", "--model", "{tmp}/m/model.pt", "--frames", "{tmp}/f", "--metrics",
      "{tmp}/e.json", "--report", "{tmp}/e.md", "--qualitative", "{tmp}/e.png", "--bins-csv", "{tmp}/e.csv"],
+    ["report", "--exps", "--baseline", "b", "--show-json", "{tmp}/show.json", "--out", "{tmp}/x.md"],
+    ["preview", "--lock", "{tmp}/dvc.lock"],
 )
+#: bad overrides sent through the CLI: three per command
+CLI_CASES = 3 * len(COMMANDS)
+
+
+def _command_path(args: list[str]) -> tuple[str, ...]:
+    """The (sub)command an argument list names: its words before the first option."""
+    words = []
+    for a in args:
+        if a.startswith("-"):
+            break
+        words.append(a)
+    return tuple(words)
+
+
+def _commands_reading_params(command, path: tuple[str, ...] = ()) -> set[tuple[str, ...]]:
+    """Every leaf command of the CLI that takes --params."""
+    subs = getattr(command, "commands", None)
+    if subs:
+        return {p for name, sub in subs.items() for p in _commands_reading_params(sub, (*path, name))}
+    return {path} if any("--params" in getattr(p, "opts", ()) for p in command.params) else set()
+
+
+def test_the_cli_cases_cover_every_command_that_reads_params():
+    import typer.main
+
+    reading = _commands_reading_params(typer.main.get_command(app))
+    assert {("pretrain",), ("gan", "translate-test"), ("train",)} <= reading  # not vacuous
+    assert sorted(reading - {_command_path(c) for c in COMMANDS}) == []
 
 
 def test_every_command_refuses_bad_params_with_exit_code_2_and_no_traceback(tmp_path):
     runner = CliRunner()
     rng = random.Random(1)
-    cases = rng.sample(BAD, 36)
+    cases = rng.sample(BAD, CLI_CASES)
     for i, (override, key, why) in enumerate(cases):
         command = COMMANDS[i % len(COMMANDS)]
         args = [a.replace("{tmp}", str(tmp_path)) for a in command] + ["--params", str(PARAMS), "--set", override]

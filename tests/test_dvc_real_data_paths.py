@@ -1,9 +1,11 @@
 """The documented real-data DVC routes, run by DVC on the tiny world.
 
-In a scratch copy of this checkout (bench/faults.py's: a fresh git + DVC repository, tiny world, micro
-profiles): the extraction depends on the raw-tree index, not on the tree (a touched raw file does not rerun it,
-a changed one does), and ``translation.reuse`` keeps a trained GAN when the RobotCar crop setting changes
-(the GAN is copied, not retrained; translation and pairs follow the new crop; the nuScenes GANs are untouched).
+In a scratch copy of this checkout (bench/faults.py's: a fresh git + DVC repository, micro profiles) whose
+``extract.robotcar.root`` is a RobotCar tree outside the repository, as a real one is unpacked (the tiny
+world's, rendered once for the test run; docs/real_data.md §2): the extraction depends on the raw-tree index,
+not on the tree (a touched raw file does not rerun it, a changed one does), and ``translation.reuse`` keeps a
+trained GAN when the RobotCar crop setting changes (the GAN is copied, not retrained; translation and pairs
+follow the new crop; the nuScenes GANs are untouched).
 """
 
 from __future__ import annotations
@@ -44,15 +46,25 @@ def _ran(output: str, stage: str) -> bool:
     return f"Running stage '{stage}'" in output
 
 
+def _unpacked_robotcar(tree: Path, dst: Path) -> Path:
+    """A copy of the RobotCar raw tree ``tree`` at ``dst`` with what a real unpacked tree holds (no synthetic
+    ground truth); a copy, since the test touches its files and the shared tree is read-only."""
+    shutil.copytree(tree, dst, ignore=shutil.ignore_patterns("synthetic_gt"))
+    return dst
+
+
 @pytest.mark.slow
-def test_index_deps_and_gan_reuse_under_dvc(tmp_path):
+def test_index_deps_and_gan_reuse_under_dvc(tmp_path, tiny_tree):
     f = _faults()
     repo = f.make_scratch(tmp_path / "repo")
+    raw = _unpacked_robotcar(tiny_tree / "robotcar", tmp_path / "robotcar")
+    _set_params(repo, {"extract.robotcar.root": str(raw)})
     first = f.sh([f.DVC, "repro", "gan_train@robotcar-night"], repo, check=True).stdout
     for stage in ("raw_index_robotcar", "extract_robotcar", "gan_train@robotcar-night"):
         assert _ran(first, stage), stage
+    assert not _ran(first, "synth"), first  # a raw root outside the repository is a dependency, not rendered
     # the index: a touched raw image (new mtime, same bytes) leaves the extraction cached; a changed one does not
-    png = sorted((repo / "data/raw/synthetic/robotcar/2014-12-09-13-21-02/stereo/left").glob("*.png"))[0]
+    png = sorted((raw / "2014-12-09-13-21-02/stereo/left").glob("*.png"))[0]
     os.utime(png, (1, 1))
     again = f.sh([f.DVC, "repro", "extract_robotcar"], repo, check=True).stdout
     assert _ran(again, "raw_index_robotcar") and not _ran(again, "extract_robotcar"), again

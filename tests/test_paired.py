@@ -31,15 +31,16 @@ def test_a_consistent_gain_is_better_a_loss_worse_and_a_coin_flip_undecided():
     by_metric = {r.metric: r for r in rows}
     assert by_metric["abs_rel"].result.estimate.mean == pytest.approx(-0.02 + wobble.mean())
     assert by_metric["abs_rel"].result.estimate.clusters == 10
-    assert by_metric["abs_rel"].verdict == "better (one seed: test-set noise only)"
-    assert by_metric["a1"].verdict == "better (one seed: test-set noise only)"
+    assert by_metric["abs_rel"].verdict == "better (one seed: training noise is not in the interval)"
+    assert by_metric["a1"].verdict == "better (one seed: training noise is not in the interval)"
     worse = compare("exp", _table(base_abs + 0.02 + wobble, base_a1 - 0.01), _table(base_abs, base_a1), 0.95,
                     baseline_name="base")
-    assert {r.verdict for r in worse} == {"worse (one seed: test-set noise only)"}
+    assert {r.verdict for r in worse} == {"worse (one seed: training noise is not in the interval)"}
     signs = np.repeat(np.where(np.arange(10) % 2 == 0, 1.0, -1.0), 4)  # whole clusters gain or lose
     mixed = compare("exp", _table(base_abs + 0.05 * signs, base_a1), _table(base_abs, base_a1), 0.95,
                     baseline_name="base")
-    assert {r.metric: r.verdict for r in mixed}["abs_rel"] == "cannot be decided"
+    mixed_abs_rel = {r.metric: r.verdict for r in mixed}["abs_rel"]
+    assert mixed_abs_rel == "cannot be decided (one seed: training noise is not in the interval)"
 
 
 def test_one_stretch_of_images_cannot_be_decided_however_consistent_the_difference():
@@ -49,9 +50,10 @@ def test_one_stretch_of_images_cannot_be_decided_however_consistent_the_differen
                    0.95, baseline_name="base")
     r = next(r for r in rows if r.metric == "abs_rel")
     assert r.result.estimate.mean == pytest.approx(0.001) and r.result.estimate.clusters == 1
-    assert r.verdict == "cannot be decided (1 cluster < 5)"
+    assert r.verdict == "cannot be decided (1 cluster < 5; one seed: training noise is not in the interval)"
     text = paired_markdown("robotcar", "base", rows, 0.95)
-    assert "| exp | night | 60 m | abs_rel |" in text and "cannot be decided (1 cluster < 5)" in text
+    assert "| exp | night | 60 m | abs_rel |" in text
+    assert "cannot be decided (1 cluster < 5; one seed: training noise is not in the interval)" in text
     assert "**worse**" not in text and "none (no spread to estimate)" in text
 
 
@@ -87,8 +89,10 @@ def test_only_shared_images_are_paired_per_condition_and_cap():
     day = next(r for r in rows if r.condition == "day" and r.metric == "abs_rel")
     night = next(r for r in rows if r.condition == "night" and r.metric == "abs_rel")
     assert day.images == 18 and day.unmatched == 3  # ids 0, 1 (baseline only) and 90 (experiment only)
-    assert day.result.estimate.mean == pytest.approx(-0.1) and day.verdict == "better (one seed: test-set noise only)"
-    assert night.result.estimate.mean == 0 and night.verdict == "cannot be decided"
+    assert day.result.estimate.mean == pytest.approx(-0.1)
+    assert day.verdict == "better (one seed: training noise is not in the interval)"
+    assert night.result.estimate.mean == 0
+    assert night.verdict == "cannot be decided (one seed: training noise is not in the interval)"
     text = paired_markdown("robotcar", "base", rows, 0.95)
     assert "| exp | day | 40 m | abs_rel |" in text and "3 unmatched" in text
 

@@ -87,6 +87,34 @@ def test_markers_that_do_not_pair_up_are_an_error(text):
         blocks(text)
 
 
+def _resnet_generator_parameters(ngf: int, blocks: int) -> int:
+    """Weights + biases of CycleGAN's ResNet generator: 7x7 in, two stride-2 3x3 down, ``blocks`` x two 3x3 at
+    4 ngf, two 3x3 transposed up, 7x7 out (InstanceNorm without affine parameters)."""
+    g = ngf
+    return ((49 * 3 * g + g) + (9 * g * 2 * g + 2 * g) + (9 * 2 * g * 4 * g + 4 * g)
+            + blocks * 2 * (9 * 4 * g * 4 * g + 4 * g) + (9 * 4 * g * 2 * g + 2 * g) + (9 * 2 * g * g + g)
+            + (49 * g * 3 + 3))
+
+
+def _patchgan_parameters(ndf: int) -> int:
+    """The 70x70 PatchGAN (3 layers): 4x4 convs 3 -> d -> 2d -> 4d -> 8d -> 1, all with biases."""
+    d = ndf
+    return (16 * 3 * d + d) + (16 * d * 2 * d + 2 * d) + (16 * 2 * d * 4 * d + 4 * d) + (16 * 4 * d * 8 * d + 8 * d) \
+        + (16 * 8 * d + 1)
+
+
+def test_the_gan_parameter_blocks_count_the_networks_of_each_profile(sources):
+    """The faithful profile is the published CycleGAN (11,378,179 + 2,764,737, as tests/test_cyclegan.py checks the
+    official layout); the demo profile is what params.yaml gives it, counted in closed form."""
+    assert (_resnet_generator_parameters(64, 9), _patchgan_parameters(64)) == (11_378_179, 2_764_737)
+    assert make_figure("gan-parameters-faithful", sources) == "11,378,179 + 2,764,737"
+    demo = {"ngf": 64, "n_blocks": 9, "ndf": 64, "n_layers_d": 3} | sources.params["translation"]["profiles"]["demo"]
+    assert demo["n_layers_d"] == 3  # the closed form above
+    generator, discriminator = _resnet_generator_parameters(demo["ngf"], demo["n_blocks"]), _patchgan_parameters(
+        demo["ndf"])
+    assert make_figure("gan-parameters-demo", sources) == f"{generator:,} + {discriminator:,}"
+
+
 def test_an_unknown_block_name_is_an_error(sources):
     with pytest.raises(FigureError, match="no generator for block 'demo-nothing'"):
         make_figure("demo-nothing", sources)

@@ -103,7 +103,8 @@ def test_report_baseline_pairs_seed_runs_and_decides_with_clusters(monkeypatch):
     assert " ± " in full  # both configurations' mean ± seed standard deviation
     assert full.endswith("| cannot be decided |")  # two seeds: the seed component has 1 df
     gcpa = next(line for line in text.splitlines() if line.startswith("| gcpa-only | night | 60 m | abs_rel |"))
-    assert "(base seeds 1 unpaired)" in gcpa and gcpa.endswith("| **worse (one seed: test-set noise only)** |")
+    assert "(base seeds 1 unpaired)" in gcpa
+    assert gcpa.endswith("| **worse (one seed: training noise is not in the interval)** |")
     assert not any(line.startswith("| base-s1 ") or line.startswith("| full-s1 ") for line in text.splitlines())
 
 

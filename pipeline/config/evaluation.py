@@ -54,6 +54,9 @@ class EvalConfig:
     # Table 1's "Monodepth2 + CycleGAN": challenging test images translated back to day by the GAN's G_B
     # (stage gan_translate_test) before the model sees them; day images, GT and pose evaluation unchanged
     test_time_translation: bool = False
+    # also score the day test frames translated to each challenging condition by its GAN's G_A (stage
+    # gan_translate_day_test), against the day frames' GT: conditions night_translated, day-rain_translated
+    translated_day_test: bool = False
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:

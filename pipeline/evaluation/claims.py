@@ -27,7 +27,16 @@ A claim of several comparisons ("Full is best at night": better than every other
 holds at the claim's confidence (intersection-union), does not hold when one of them goes the other way at the
 Bonferroni-corrected confidence :func:`pipeline.evaluation.verdict.corrected_confidence`, and cannot be decided
 otherwise (:func:`pipeline.evaluation.verdict.combine`). With one seed a row's training noise is not in the
-interval: every decided label then says so (``holds (one seed: test-set noise only)``).
+interval: every label then says so (``holds (one seed: training noise is not in the interval)``).
+
+The transfer gap. With ``eval.translated_day_test`` the tables also hold ``night_translated``
+(``day-rain_translated``): the day test frames translated to night by the GAN, scored against their day GT
+(:mod:`pipeline.evaluation.translated`). The module claims (translations, L_sd, GCPA, Full) are then made on them
+too (``sd_helps_night_translated``, ...), and per row :func:`transfer_gap_claims` compares the row's night frames
+with its translated night frames: an unpaired difference of the row's means (two different image sets, night's
+and day's, each with its own clusters) with the verdict rule's unpaired interval. A module that helps on the
+translated frames but not on the night frames, in rows that show a gap, meets the translation's gap to the test
+set's night rather than a failure of its own.
 """
 
 from __future__ import annotations
@@ -38,10 +47,12 @@ from typing import Hashable, Mapping, Sequence, Union
 import numpy as np
 import pandas as pd
 
+from pipeline.evaluation.testset import is_translated, rendered_key, translated_key
 from pipeline.evaluation.verdict import (
     DOES_NOT_HOLD,
     HOLDS,
     MIN_CLUSTERS,
+    ONE_SEED,
     UNDECIDED,
     Estimate,
     combine,
@@ -175,15 +186,17 @@ class ClaimResult:
 def verdict_label(verdict: str, estimate: Estimate, words: Mapping[str, str] | None = None,
                   min_clusters: int = MIN_CLUSTERS) -> str:
     """The verdict in words (``words`` renames holds / does not hold, e.g. to better / worse): ``cannot be decided
-    (3 clusters < 5)`` below ``min_clusters``, and a decided verdict of one seed says ``(one seed: test-set noise
-    only)``."""
+    (3 clusters < 5)`` below ``min_clusters``, and every label of a one-seed comparison, decided or not, says that
+    training noise is not in its interval (``holds (one seed: training noise is not in the interval)``)."""
+    notes = []
     if estimate.clusters < min_clusters:
         plural = "cluster" if estimate.clusters == 1 else "clusters"
-        return f"{UNDECIDED} ({estimate.clusters} {plural} < {min_clusters})"
+        verdict = UNDECIDED
+        notes.append(f"{estimate.clusters} {plural} < {min_clusters}")
+    if not estimate.training_noise_included:
+        notes.append(ONE_SEED)
     word = (words or {}).get(verdict, verdict)
-    if verdict != UNDECIDED and not estimate.training_noise_included:
-        return f"{word} (one seed: test-set noise only)"
-    return word
+    return f"{word} ({'; '.join(notes)})" if notes else word
 
 
 def _seed_order(seed: Hashable) -> tuple:
@@ -336,28 +349,77 @@ def evaluate_claims(
     return out
 
 
+def _where(condition: str) -> str:
+    """A condition in a claim's text: a translated one says what its frames are."""
+    if is_translated(condition):
+        return f"{rendered_key(condition)} (day test frames translated by the GAN, day GT)"
+    return condition
+
+
+def _rendered_claims(cond: str, day: str, others: Sequence[str]) -> list[Claim]:
+    """The paper's claims at one challenging test condition (its recorded or rendered frames)."""
+    return [
+        Claim(f"day_trained_loses_{cond}", f"A day-trained model loses accuracy at {cond}",
+              (Comparison("md2_day", cond, than=day),)),
+        _translations_claim(cond, "Training on CycleGAN translations recovers part of it at"),
+        Claim(f"test_time_translation_helps_{cond}",
+              f"Translating {cond} test images to day recovers part of it (Monodepth2 + CycleGAN, Table 1)",
+              (Comparison("md2_cyclegan", cond, y="md2_day"),)),
+        Claim(f"full_beats_test_time_translation_{cond}",
+              f"Full beats the day model on test images translated to day at {cond} (Table 1)",
+              (Comparison("full", cond, y="md2_cyclegan"),)),
+        *_module_claims(cond, others),
+    ]
+
+
+def _translations_claim(cond: str, text: str) -> Claim:
+    return Claim(f"translations_help_{cond}", f"{text} {_where(cond)}", (Comparison("baseline", cond, y="md2_day"),))
+
+
+def _module_claims(cond: str, others: Sequence[str]) -> list[Claim]:
+    """L_sd, GCPA and Full at ``cond`` (a rendered or a translated condition)."""
+    where = _where(cond)
+    return [
+        Claim(f"sd_helps_{cond}", f"L_sd helps at {where}", (Comparison("with_sd", cond, y="baseline"),)),
+        Claim(f"gcpa_helps_{cond}", f"GCPA helps at {where}", (Comparison("with_gcpa", cond, y="baseline"),)),
+        Claim(f"full_best_{cond}", f"Full is the best model at {where}",
+              tuple(Comparison("full", cond, y=r) for r in others) or (Comparison("full", cond, y="baseline"),)),
+    ]
+
+
+def transfer_gap_claims(rendered: str, rows: Sequence[str]) -> list[Claim]:
+    """Per row, "the ``rendered`` test frames are harder than the day test frames translated to it": the row's
+    abs_rel on ``rendered`` minus on ``translated_key(rendered)``, an unpaired difference (two image sets of one
+    row: the challenging frames and the day frames, each with its own clusters) decided by the verdict rule. A
+    gap that holds says the translated day frames are easier for the row than the test set's own frames of that
+    condition, so a module's effect on the translated frames need not carry over to them; being two frame sets,
+    the gap holds the GAN's gap to the condition and whatever else differs between them (places, traffic, GT)."""
+    translated = translated_key(rendered)
+    return [Claim(f"transfer_gap_{rendered}_{row}",
+                  f"{row}: the {rendered} test frames are harder than the day test frames translated to {rendered} "
+                  "(transfer gap)", (Comparison(row, rendered, than=translated),)) for row in rows]
+
+
 def paper_claims(challenging: Sequence[str], day: str, roles: Sequence[str] = ROLES) -> list[Claim]:
     """The paper's depth claims (abstract, §4.3-4.4) for each challenging condition, over the roles of
     :data:`ROLES`. ``Full is the best`` compares ``full`` with every other trained row in ``roles`` (the rows
     that were run; the test-time translation row has its own claim); the other claims need their two roles
-    and are reported ``not run`` without them."""
+    and are reported ``not run`` without them.
+
+    A translated condition in ``challenging`` (``night_translated``: the day test frames translated by the GAN,
+    ``eval.translated_day_test``) gets the claims on the model's modules (translations, L_sd, GCPA, Full; not the
+    day-trained or test-time translation rows' own claims) and, when its rendered condition is in
+    ``challenging`` too, :func:`transfer_gap_claims` for every row in ``roles`` but the test-time translation
+    one (whose rendered frames are translated to day first)."""
     others = [r for r in ROLES if r not in ("full", "md2_cyclegan") and r in roles]
+    gap_rows = [r for r in ROLES if r != "md2_cyclegan" and r in roles]
     claims = []
     for cond in challenging:
-        claims += [
-            Claim(f"day_trained_loses_{cond}", f"A day-trained model loses accuracy at {cond}",
-                  (Comparison("md2_day", cond, than=day),)),
-            Claim(f"translations_help_{cond}", f"Training on CycleGAN translations recovers part of it at {cond}",
-                  (Comparison("baseline", cond, y="md2_day"),)),
-            Claim(f"test_time_translation_helps_{cond}",
-                  f"Translating {cond} test images to day recovers part of it (Monodepth2 + CycleGAN, Table 1)",
-                  (Comparison("md2_cyclegan", cond, y="md2_day"),)),
-            Claim(f"full_beats_test_time_translation_{cond}",
-                  f"Full beats the day model on test images translated to day at {cond} (Table 1)",
-                  (Comparison("full", cond, y="md2_cyclegan"),)),
-            Claim(f"sd_helps_{cond}", f"L_sd helps at {cond}", (Comparison("with_sd", cond, y="baseline"),)),
-            Claim(f"gcpa_helps_{cond}", f"GCPA helps at {cond}", (Comparison("with_gcpa", cond, y="baseline"),)),
-            Claim(f"full_best_{cond}", f"Full is the best model at {cond}",
-                  tuple(Comparison("full", cond, y=r) for r in others) or (Comparison("full", cond, y="baseline"),)),
-        ]
+        if not is_translated(cond):
+            claims += _rendered_claims(cond, day, others)
+            continue
+        claims += [_translations_claim(cond, "Training on CycleGAN translations helps at"),
+                   *_module_claims(cond, others)]
+        if rendered_key(cond) in challenging:
+            claims += transfer_gap_claims(rendered_key(cond), gap_rows)
     return claims

@@ -10,7 +10,11 @@ cap the images and pixels scored and the median-ratio statistics; ``metrics[cond
 = ``[low, high]``, the ``eval.confidence`` percentile-bootstrap interval of that mean over the images
 (:mod:`pipeline.evaluation.bootstrap`; seeded by ``eval.bootstrap_seed``, the condition and the cap, so
 the model and the baselines are resampled over the same images). Condition keys: ``pipeline.evaluation.
-testset.CONDITION_KEYS`` (RobotCar ``day`` / ``night``, nuScenes ``day-clear`` / ``night`` / ``day-rain``).
+testset.CONDITION_KEYS`` (RobotCar ``day`` / ``night``, nuScenes ``day-clear`` / ``night`` / ``day-rain``), and with
+``eval.translated_day_test`` the translated day frames beside each challenging one (``night_translated``, ...:
+:mod:`pipeline.evaluation.translated`; scored like any condition, against the day frames' GT). Within a test set a
+frame is identified by its ``key`` (``testset.EvalFrame.key``: a translated frame keeps its day frame's id);
+predictions are ``(key, depth)`` pairs and the per-image rows give the frame id and the condition.
 
 Baselines (same layout, always median-scaled: they have no scale of their own):
 
@@ -72,6 +76,7 @@ from pipeline.evaluation.prompt_eval import PromptEvaluation
 from pipeline.evaluation.protocols import Protocol, get_protocol, select_pixels
 from pipeline.evaluation.test_time import apply_test_time_translation
 from pipeline.evaluation.testset import EvalFrame, TestSet, load_gt, read_test_set
+from pipeline.evaluation.translated import add_translated_conditions, translated_note
 from pipeline.models.prompt_diagnostics import recording
 from pipeline.utils.device import resolve_device
 from pipeline.utils.hashing import stable_seed
@@ -119,6 +124,8 @@ class EvaluationResult:
     test_time_translation: dict = field(default_factory=dict)
     # GCPA's prompt figures per condition and the mix distances (prompt_eval.py); {} without a GCPA module
     prompt: dict = field(default_factory=dict)
+    # {translated key: {rendered, target, images, checkpoint_sha256}} of the translated day frames (translated.py)
+    translated_day_test: dict = field(default_factory=dict)
 
 
 class MeanDepthPrior:
@@ -160,12 +167,12 @@ def sample_indices(count: int, per_condition: int) -> list[int]:
     return sorted({int(round(i)) for i in np.linspace(0, count - 1, min(per_condition, count))})
 
 
-def _sample_ids(test_set: TestSet, per_condition: int) -> set[str]:
-    ids = set()
+def _sample_keys(test_set: TestSet, per_condition: int) -> set[str]:
+    keys = set()
     for condition in test_set.conditions:
         frames = test_set.of(condition)
-        ids.update(frames[i].frame_id for i in sample_indices(len(frames), per_condition))
-    return ids
+        keys.update(frames[i].key for i in sample_indices(len(frames), per_condition))
+    return keys
 
 
 class _Accumulator:
@@ -207,7 +214,8 @@ def evaluate_predictions(
     progress: bool = False,
     clusters: Optional[Mapping[str, Hashable]] = None,
 ) -> EvaluationResult:
-    """Score ``(frame_id, depth at GT resolution)`` pairs (any order, each test frame exactly once).
+    """Score ``(frame key, depth at GT resolution)`` pairs (any order, each test frame exactly once; the key is
+    the frame id but for translated frames, ``testset.EvalFrame.key``).
 
     ``clusters`` (frame id -> cluster label, :func:`pipeline.evaluation.clusters.read_frame_clusters`) is
     needed for the mean-depth baseline (``eval.mean_depth_baseline``); it also labels each per-image row
@@ -217,7 +225,7 @@ def evaluate_predictions(
     protocol.check_crop(test_set.crop)
     caps = cfg.caps_of(test_set.dataset)
     largest = caps[-1]
-    by_id = {f.frame_id: f for f in test_set.frames}
+    by_key = {f.key: f for f in test_set.frames}
     model = _Accumulator(test_set.conditions, caps, cfg)
     baselines = {name: _Accumulator(test_set.conditions, caps, cfg) for name in BASELINES
                  if name != "mean_depth" or cfg.mean_depth_baseline}
@@ -229,27 +237,28 @@ def evaluate_predictions(
     n_bins = len(cfg.bins_m) - 1
     bin_sums = {c: np.zeros(n_bins) for c in test_set.conditions}
     bin_counts = {c: np.zeros(n_bins, dtype=np.int64) for c in test_set.conditions}
-    wanted = _sample_ids(test_set, cfg.qualitative_per_condition)
+    wanted = _sample_keys(test_set, cfg.qualitative_per_condition)
     samples: dict[str, QualitativeSample] = {}
     per_image: list[dict] = []
     seen: set[str] = set()
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(by_id), desc=f"evaluate {test_set.dataset}", unit="img", disable=not progress,
+    bar = tqdm(total=len(by_key), desc=f"evaluate {test_set.dataset}", unit="img", disable=not progress,
                dynamic_ncols=True)
     try:
-        for frame_id, pred in predictions:
-            if frame_id not in by_id:
-                raise ValueError(f"prediction for frame {frame_id!r}, which is not a test frame with GT")
-            if frame_id in seen:
-                raise ValueError(f"two predictions for frame {frame_id!r}")
-            seen.add(frame_id)
-            frame = by_id[frame_id]
+        for key, pred in predictions:
+            if key not in by_key:
+                raise ValueError(f"prediction for frame {key!r}, which is not a test frame with GT")
+            if key in seen:
+                raise ValueError(f"two predictions for frame {key!r}")
+            seen.add(key)
+            frame = by_key[key]
+            frame_id = frame.frame_id
             gt = load_gt(frame, test_set)
             pred = np.asarray(pred)
             if pred.shape != gt.shape:
-                raise ValueError(f"frame {frame_id}: prediction {pred.shape} is not at the GT resolution {gt.shape}")
+                raise ValueError(f"frame {key}: prediction {pred.shape} is not at the GT resolution {gt.shape}")
             ratio_largest = 1.0
             for cap in caps:
                 selection = select_pixels(gt, pred, protocol, cap, cfg.scaling)
@@ -264,13 +273,13 @@ def evaluate_predictions(
                     bin_sums[frame.condition] += sums
                     bin_counts[frame.condition] += counts
             _score_baselines(baselines, prior, clusters, frame, gt, protocol, caps)
-            if frame_id in wanted:
-                samples[frame_id] = QualitativeSample(frame_id, frame.condition, read_rgb(frame.image),
-                                                      (pred * ratio_largest).astype(np.float32), gt)
+            if key in wanted:
+                samples[key] = QualitativeSample(frame_id, frame.condition, read_rgb(frame.image),
+                                                 (pred * ratio_largest).astype(np.float32), gt)
             bar.update(1)
     finally:
         bar.close()
-    missing = [f for f in by_id if f not in seen]
+    missing = [k for k in by_key if k not in seen]
     if missing:
         raise ValueError(f"no prediction for {len(missing)} test frame(s), e.g. {missing[:3]}")
     bins = [
@@ -280,7 +289,7 @@ def evaluate_predictions(
         for c in test_set.conditions
         for i, (lo, hi) in enumerate(zip(cfg.bins_m[:-1], cfg.bins_m[1:]))
     ]
-    order = {f.frame_id: i for i, f in enumerate(test_set.frames)}
+    order = {(f.frame_id, f.condition): i for i, f in enumerate(test_set.frames)}
     baseline_blocks = {name: acc.summary(test_set) for name, acc in baselines.items()}
     if prior is not None:
         baseline_blocks["mean_depth"]["estimate"] = prior_estimate(prior, test_set.dataset, cfg)
@@ -288,10 +297,10 @@ def evaluate_predictions(
         dataset=test_set.dataset, protocol=protocol.name, scaling=cfg.scaling, caps=caps,
         conditions=test_set.conditions, metrics=model.summary(test_set),
         baselines=baseline_blocks, bins=bins,
-        per_image=sorted(per_image, key=lambda r: (order[r["frame_id"]], r["cap_m"])),
+        per_image=sorted(per_image, key=lambda r: (order[r["frame_id"], r["condition"]], r["cap_m"])),
         intervals={"method": "percentile bootstrap over test images", "confidence": cfg.confidence,
                    "resamples": cfg.bootstrap_resamples, "seed": cfg.bootstrap_seed},
-        samples=[samples[f.frame_id] for f in test_set.frames if f.frame_id in samples],
+        samples=[samples[f.key] for f in test_set.frames if f.key in samples],
         notes=[] if protocol.crop_matches(test_set.crop) else [
             f"frames use the crop {list(test_set.crop)}, not {protocol.name}'s {list(protocol.crop)}: the order "
             "of operations is the protocol's, the field of view is not"],
@@ -320,7 +329,7 @@ def _score_baselines(baselines: dict, prior: Optional[MeanDepthPrior], clusters:
 
 def predict_test_set(net: torch.nn.Module, meta: dict, test_set: TestSet, resize: str,
                      batch_size: int, prompts: Optional[PromptEvaluation] = None) -> Iterator[tuple[str, np.ndarray]]:
-    """``(frame_id, depth at GT resolution)`` for every test frame, ``batch_size`` images per forward pass;
+    """``(frame key, depth at GT resolution)`` for every test frame, ``batch_size`` images per forward pass;
     ``prompts`` (the net's GCPA being recorded) takes each batch's prompt figures."""
     frames = test_set.frames
     size = tuple(meta["size"])
@@ -331,7 +340,7 @@ def predict_test_set(net: torch.nn.Module, meta: dict, test_set: TestSet, resize
         if prompts is not None:
             prompts.add_batch([f.frame_id for f in batch], [f.condition for f in batch])
         for frame, disp in zip(batch, disparity):
-            yield frame.frame_id, to_gt_resolution(disp, test_set.gt_size, resize)
+            yield frame.key, to_gt_resolution(disp, test_set.gt_size, resize)
 
 
 def _model_notes(meta: dict, test_set: TestSet) -> list[str]:
@@ -356,11 +365,14 @@ def run_evaluation(
     progress: bool = True,
     log: Callable[[str], None] = lambda _: None,
     test_time_dir: Optional[str | Path] = None,
+    translated_dir: Optional[str | Path] = None,
 ) -> EvaluationResult:
     """Evaluate the model at ``model_path`` (``model.pt`` or a Monodepth2 folder) on ``frames_dir``'s test frames.
 
     With ``cfg.test_time_translation`` the challenging conditions' test images are read from their day
-    translations under ``test_time_dir`` (:mod:`pipeline.evaluation.test_time`)."""
+    translations under ``test_time_dir`` (:mod:`pipeline.evaluation.test_time`); with ``cfg.translated_day_test``
+    the day test frames translated to each challenging condition, under ``translated_dir``, are scored too
+    (:mod:`pipeline.evaluation.translated`)."""
     protocol = get_protocol(cfg.protocol_of(dataset), dataset)
     test_set = read_test_set(frames_dir, dataset)
     protocol.check_crop(test_set.crop)
@@ -370,6 +382,12 @@ def run_evaluation(
             raise DataError("eval.test_time_translation is true but no folder of test-time translations was given "
                             "(evaluate --test-time-translations data/translated/test-time/DATASET)")
         test_set, translated = apply_test_time_translation(test_set, frames_dir, test_time_dir)
+    day_translated: dict = {}
+    if cfg.translated_day_test:
+        if translated_dir is None:
+            raise DataError("eval.translated_day_test is true but no folder of translated day test frames was given "
+                            "(evaluate --translated-day-test data/translated/day-test/DATASET)")
+        test_set, day_translated = add_translated_conditions(test_set, frames_dir, translated_dir)
     net, meta = load_depth_model(model_path)
     net = net.to(resolve_device(device))
     log(f"{len(test_set.frames)} test frames ({', '.join(f'{c}: {len(test_set.of(c))}' for c in test_set.conditions)})"
@@ -388,6 +406,9 @@ def run_evaluation(
         result.notes.insert(0, "test-time translation (Table 1's Monodepth2 + CycleGAN): " + "; ".join(
             f"{c} test images translated to day by the {v['target']} GAN's G_B ({v['images']} images)"
             for c, v in translated.items()) + "; day images and GT unchanged")
+    result.translated_day_test = day_translated
+    if day_translated:
+        result.notes.insert(0, translated_note(day_translated, dataset))
     pose_model = load_pose_model(model_path)
     if pose_model is not None:
         result.pose = evaluate_pose(pose_model[0], pose_model[1], frames_dir, dataset, next(net.parameters()).device,

@@ -7,7 +7,9 @@ cap), plus the two trivial baselines of the workspace, so a row is never read wi
 Seeds: the runs of one configuration with several training seeds are named ``<name>-s<seed>``
 (:data:`SEED_SUFFIX`; ``<name>`` itself may be one of them), e.g. ``dvc exp run --queue -n t3-full-s1
 -S train.seed=1``. :func:`seed_groups` gathers them (the seed is read from each run's ``train.seed``,
-never from the name) and refuses a group whose runs differ in any other param or repeat a seed.
+never from the name) and refuses a group whose runs differ in any other param or repeat a seed. A configuration
+of one run has no training noise in the intervals of ``report --baseline`` (:mod:`pipeline.evaluation.paired`):
+where the compared runs are single seeds, every label says so.
 """
 
 from __future__ import annotations

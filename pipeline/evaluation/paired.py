@@ -7,8 +7,9 @@ by seed. The difference (experiment minus baseline) and its verdict come from th
 (:mod:`pipeline.evaluation.verdict`, through :func:`pipeline.evaluation.claims.compare_one`: the claim
 "experiment better than baseline"): **better** when it holds, **worse** when it does not hold, otherwise
 **cannot be decided** (always below :data:`~pipeline.evaluation.verdict.MIN_CLUSTERS` clusters of the
-condition, which the label then counts). With one seed a decided label says the interval holds test-set noise
-only. Lower abs_rel is better, higher a1 is better. Images only one of the two scored are left out and counted.
+condition, which the label then counts). Where the compared runs are single seeds the interval holds test-set
+noise only, and every label says that training noise is not in it. Lower abs_rel is better, higher a1 is better.
+Images only one of the two scored are left out and counted.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ PAIRED_METRICS = ("abs_rel", "a1")
 #: columns that identify one scored image
 KEY = ("frame_id", "condition", "cap_m")
 WORDS = {HOLDS: "better", DOES_NOT_HOLD: "worse"}
+#: appended to the table's header when a row compares single seeds
+ONE_SEED_HEADER = (" A row of one seed (1 x clusters) has no seed component: training noise is not in its interval, "
+                   "and its verdict says so.")
 
 
 @dataclass(frozen=True)
@@ -116,7 +120,8 @@ def paired_markdown(dataset: str, baseline: str, rows: list[PairedRow], confiden
     pct = f"{100 * confidence:g} %"
     lines = [f"### {dataset}: differences from `{baseline}` (experiment - baseline on the shared test images)", "",
              f"{pct} t interval over seeds x clusters of test images (pipeline/evaluation/verdict.py); means weigh "
-             "every cluster equally, ± is the standard deviation over seeds.", "",
+             "every cluster equally, ± is the standard deviation over seeds."
+             + (ONE_SEED_HEADER if any(not r.result.estimate.training_noise_included for r in rows) else ""), "",
              "| experiment | condition | cap | metric | baseline | experiment | difference | interval | per seed | "
              "seeds x clusters (images) | verdict |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -6,6 +6,10 @@ then the counts, pose and prompt tables. "Paper, real data": the paper's publish
 (:mod:`pipeline.evaluation.paper`) in tables of their own, so that a figure of this run is never read as a
 row of the paper's table. The header links the qualitative picture and the abs_rel-by-distance CSV. Every
 file is written atomically (``pipeline.utils.atomic``).
+
+A translated condition (``eval.translated_day_test``: ``night_translated``, ...) gets its own block and rows,
+titled "Night (day test frames translated by the GAN, day GT)" (:func:`condition_title`), after its rendered one; the
+per-image CSV gives it in its ``condition`` column with the day frame's id and cluster.
 """
 
 from __future__ import annotations
@@ -32,12 +36,15 @@ from pipeline.evaluation.paper import (
     TABLE4,
 )
 from pipeline.evaluation.protocols import get_protocol
+from pipeline.evaluation.testset import is_translated, rendered_key
 from pipeline.utils.atomic import atomic_write_bytes, atomic_write_text
 
 PAPER_LABEL = {"robotcar": "paper (real RobotCar)", "nuscenes": "paper (real nuScenes)"}
 DATASET_TITLE = {"robotcar": "Oxford RobotCar", "nuscenes": "nuScenes"}
 #: Table 1 block titles of our condition keys
 BLOCK_TITLE = {"day": "Day", "night": "Night", "day-clear": "Day-clear", "day-rain": "Day-rain"}
+#: the title of a translated condition (testset.translated_key): its rendered condition's title, then this
+TRANSLATED_TITLE = "{} (day test frames translated by the GAN, day GT)"
 BASELINE_TITLE = {"flat": "flat depth (median-scaled)", "mean_depth": "mean GT depth (median-scaled)"}
 COLUMN_TITLE = {"abs_rel": "abs_rel ↓", "sq_rel": "sq_rel ↓", "rmse": "rmse ↓", "rmse_log": "rmse_log ↓",
                 "a1": "δ<1.25 ↑", "a2": "δ<1.25² ↑", "a3": "δ<1.25³ ↑"}
@@ -77,6 +84,14 @@ def train_data_label(meta: dict, dataset: str) -> tuple[str, str]:
     return frames, data
 
 
+def condition_title(condition: str) -> str:
+    """The title of a metrics key: ``Night``; a translated condition says what its frames are."""
+    if is_translated(condition):
+        rendered = rendered_key(condition)
+        return TRANSLATED_TITLE.format(BLOCK_TITLE.get(rendered, rendered))
+    return BLOCK_TITLE.get(condition, condition)
+
+
 def method_label(meta: dict) -> str:
     if meta.get("kind") == "monodepth2":
         return "Monodepth2 weights"
@@ -96,8 +111,8 @@ def _baseline_notes(result: EvaluationResult) -> list[str]:
     estimate = (result.baselines.get("mean_depth") or {}).get("estimate")
     if not estimate:
         return []
-    per_condition = ", ".join(f"{BLOCK_TITLE.get(c, c)} {n}" for c, n in estimate["clusters"].items())
-    alone = [BLOCK_TITLE.get(c, c) for c, n in estimate["clusters"].items() if n < 2]
+    per_condition = ", ".join(f"{condition_title(c)} {n}" for c, n in estimate["clusters"].items())
+    alone = [condition_title(c) for c, n in estimate["clusters"].items() if n < 2]
     return [f"- mean-depth baseline: each pixel gets the mean GT depth of its {estimate['cell_px']}x"
             f"{estimate['cell_px']}-px cell over the test images of the OTHER clusters of the same condition (a "
             "cell without their GT: the smallest coarser cell with some); a cluster is a "
@@ -134,7 +149,7 @@ def _test_frames(result: EvaluationResult, condition: str) -> int:
 def _condition_heading(result: EvaluationResult, condition: str) -> str:
     """``Night: 20 test frames`` (the condition's own count, from the metrics)."""
     n = _test_frames(result, condition)
-    return f"{BLOCK_TITLE.get(condition, condition)}: {n} test frame{'' if n == 1 else 's'}"
+    return f"{condition_title(condition)}: {n} test frame{'' if n == 1 else 's'}"
 
 
 def _this_run_rows(result: EvaluationResult, condition: str, meta: dict, dataset: str,
@@ -169,13 +184,13 @@ def _robotcar_paper() -> list[str]:
         rows = [[r.method, f"{r.frames} {r.data}", r.backbone, cap_key(r.cap_m),
                  *(_fmt(r.values[m]) for m in METRIC_NAMES)]
                 for r in sorted((r for r in TABLE1 if r.condition == condition), key=lambda r: r.cap_m)]
-        lines += [f"### Table 1, {BLOCK_TITLE.get(condition, condition)}", "", *_table(header, rows), ""]
+        lines += [f"### Table 1, {condition_title(condition)}", "", *_table(header, rows), ""]
     ablation_header = ["Method", *(COLUMN_TITLE[m] for m in ABLATION_METRICS)]
     for condition in dict.fromkeys(r.condition for r in TABLE3):
         rows = [[f"{title}: {r.method}", *(_fmt(r.values[m]) for m in ABLATION_METRICS)]
                 for title, table in (("Table 3", TABLE3), ("Table 4", TABLE4)) for r in table
                 if r.condition == condition]
-        lines += [f"### Tables 3-4 ({cap_key(TABLE3[0].cap_m)}, M, ResNet18), {BLOCK_TITLE.get(condition, condition)}",
+        lines += [f"### Tables 3-4 ({cap_key(TABLE3[0].cap_m)}, M, ResNet18), {condition_title(condition)}",
                   "", *_table(ablation_header, rows), ""]
     return lines
 
@@ -193,16 +208,16 @@ def _nuscenes_this_run(result: EvaluationResult, meta: dict) -> list[str]:
         rows += [[baseline_title(n, b, "nuscenes"), "–", key,
                   *(_fmt_ci(b, c, key, m) for c in conditions for m in TABLE2_METRICS)]
                  for n, b in result.baselines.items()]
-    sizes = ", ".join(f"{BLOCK_TITLE.get(c, c)} {_test_frames(result, c)}" for c in result.conditions)
+    sizes = ", ".join(f"{condition_title(c)} {_test_frames(result, c)}" for c in result.conditions)
     lines = [f"### Table 2 layout (test frames: {sizes})", "", *_table(header, rows), ""]
     full_header = ["Condition", "Method", "Max depth", *(COLUMN_TITLE[m] for m in METRIC_NAMES)]
     full = []
     for c in result.conditions:
         for cap in result.caps:
             key = cap_key(cap)
-            full.append([BLOCK_TITLE.get(c, c), f"**{method_label(meta)}**", key,
+            full.append([condition_title(c), f"**{method_label(meta)}**", key,
                          *(_fmt_ci(result.metrics, c, key, m) for m in METRIC_NAMES)])
-            full += [[BLOCK_TITLE.get(c, c), baseline_title(n, b, "nuscenes"), key,
+            full += [[condition_title(c), baseline_title(n, b, "nuscenes"), key,
                       *(_fmt_ci(b, c, key, m) for m in METRIC_NAMES)] for n, b in result.baselines.items()]
     return lines + ["### All seven metrics", "", *_table(full_header, full), ""]
 
@@ -224,7 +239,7 @@ def _counts_table(result: EvaluationResult) -> list[str]:
         counts = result.metrics[c]["counts"]
         for cap in result.caps:
             k = counts[cap_key(cap)]
-            rows.append([BLOCK_TITLE.get(c, c), str(counts["frames"]), str(counts["no_gt"]), cap_key(cap),
+            rows.append([condition_title(c), str(counts["frames"]), str(counts["no_gt"]), cap_key(cap),
                          str(k["images"]), str(k["pixels"]), _fmt(k["ratio_median"]), _fmt(k["ratio_std"])])
     return ["### Counts", "", *_table(header, rows), ""]
 
@@ -245,7 +260,7 @@ def _pose_table(result: EvaluationResult) -> list[str]:
     rows = []
     for c, r in result.pose.items():
         ate = "–" if r["ate_mean"] is None else f"{r['ate_mean']:.4f} ± {r['ate_std']:.4f}"
-        rows.append([BLOCK_TITLE.get(c, c), str(r["pairs"]), _fmt(r["step_m"]), _fmt(r["translation_error_m"]),
+        rows.append([condition_title(c), str(r["pairs"]), _fmt(r["step_m"]), _fmt(r["translation_error_m"]),
                      _pose_ci(r, "translation_error_pct"), _fmt(r["translation_ratio"]), _fmt(r.get("alignment_scale")),
                      _pose_ci(r, "aligned_translation_error_pct"), _fmt(r.get("step_correlation")),
                      _fmt(r["translation_cosine"]),
@@ -278,7 +293,7 @@ def _prompt_tables(result: EvaluationResult) -> list[str]:
              "feature: what it is added to. A path std well below the feature std: the prompts add a near-constant "
              "bias.", "", *_prompt_condition_table(prompt), ""]
     if prompt["mix_distance"]:
-        reference = BLOCK_TITLE.get(prompt["reference"], prompt["reference"])
+        reference = condition_title(prompt["reference"])
         lines += [f"Mix distance: total variation between the mean mixes of {reference} and each condition (per "
                   f"head, averaged; 0 = the same mix), its {100 * result.intervals.get('confidence', 0.95):g} % "
                   f"bootstrap interval over {prompt['resampled']}, and the chance level: that quantile of the "
@@ -294,7 +309,7 @@ def _prompt_condition_table(prompt: dict) -> list[str]:
               f"Top weight (uniform {_sig(1 / prompt['prompts'])})", "Logit range", "Weights std", "Mean mix",
               "Path mean abs", "Path std", "Feature mean abs", "Feature std", "Path std / path mean abs",
               "Path std / feature std"]
-    rows = [[BLOCK_TITLE.get(c, c), str(b["images"]), _sig(b["entropy"]), _sig(b["top_weight"]),
+    rows = [[condition_title(c), str(b["images"]), _sig(b["entropy"]), _sig(b["top_weight"]),
              _sig(b["logit_range"]), _sig(b.get("weights_std")), " ".join(_fmt(v) for v in b["mean_weights"]),
              _sig(b["path_abs"]), _sig(b.get("path_std")), _sig(b["feature_abs"]), _sig(b.get("feature_std")),
              _sig(b.get("path_std_to_path_abs")), _sig(b.get("path_std_to_feature_std"))]
@@ -303,10 +318,10 @@ def _prompt_condition_table(prompt: dict) -> list[str]:
 
 
 def _prompt_distance_table(prompt: dict) -> list[str]:
-    reference = BLOCK_TITLE.get(prompt["reference"], prompt["reference"])
+    reference = condition_title(prompt["reference"])
     header = ["Condition", f"Mix distance to {reference} [interval]", "Chance level", "p", "Smallest possible p",
               "Clusters (reference / this)"]
-    rows = [[BLOCK_TITLE.get(c, c), f"{_sig(d['total_variation'])} [{_sig(d['ci'][0])}, {_sig(d['ci'][1])}]",
+    rows = [[condition_title(c), f"{_sig(d['total_variation'])} [{_sig(d['ci'][0])}, {_sig(d['ci'][1])}]",
              _sig(d["null_high"]), _sig(d["p_value"]), _sig(d.get("p_min")),
              f"{d['clusters'][0]} / {d['clusters'][1]}"]
             for c, d in prompt["mix_distance"].items()]
@@ -329,7 +344,7 @@ def render_markdown(result: EvaluationResult, dataset: str, model_meta: dict, da
     protocol = get_protocol(result.protocol)
     ours_label = f"ours (this run, {data_label})"
     frames, data = train_data_label(model_meta, dataset)
-    sizes = ", ".join(f"{BLOCK_TITLE.get(c, c)} {_test_frames(result, c)}" for c in result.conditions)
+    sizes = ", ".join(f"{condition_title(c)} {_test_frames(result, c)}" for c in result.conditions)
     lines = [
         f"# Depth evaluation: {DATASET_TITLE.get(dataset, dataset)}", "",
         f"- model: {method_label(model_meta)} ({model_meta.get('kind')}, {model_meta.get('path')}), "

@@ -4,22 +4,32 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from pipeline.evaluation.testset import is_translated
+
 METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
 NOT_CONDITIONS = ("baselines", "model", "protocol", "scaling", "notes", "pose", "intervals", "prompt",
-                  "test_time_translation")
+                  "test_time_translation", "translated_day_test")
 #: how the header names a model without a prompt module (the baseline decoder, Monodepth2 weights)
 NO_PROMPT_MODULE = "none (baseline decoder)"
 #: entries of a condition block that are not a cap's metrics
 NOT_CAPS = ("counts", "ci")
 #: what a stage without a figure shows in a table
 NOT_RUN = "not run"
+#: the narrowest condition column of the depth table
+CONDITION_WIDTH = 11
+#: the depth table's line under a table with translated conditions (pipeline.evaluation.translated)
+TRANSLATED_LINE = ("*_translated: the day test frames translated to that condition by its GAN (G_A), scored on "
+                   "their day GT")
 
 
 def depth_table(name: str, metrics: dict) -> str:
     """Rows condition x cap with the seven metrics and abs_rel's bootstrap interval (when the file has one),
     then the trivial baselines' abs_rel: the flat map and the mean GT depth of the other clusters (stretches /
-    scenes) of the condition, both median-scaled ("-": not scored, e.g. a condition of one cluster)."""
-    head = (f"{'condition':<11} {'cap':>4} " + " ".join(f"{m:>8}" for m in METRICS)
+    scenes) of the condition, both median-scaled ("-": not scored, e.g. a condition of one cluster). Translated
+    conditions (``night_translated``) are rows like the others, with a line saying what they are."""
+    conditions = [c for c, v in metrics.items() if c not in NOT_CONDITIONS and isinstance(v, dict)]
+    width = max([CONDITION_WIDTH] + [len(c) for c in conditions])
+    head = (f"{'condition':<{width}} {'cap':>4} " + " ".join(f"{m:>8}" for m in METRICS)
             + f"  {'abs_rel 95% CI':>16}   flat abs_rel  mean abs_rel")
     model = metrics.get("model") or {}
     shown = {**model, "prompt_module": model.get("prompt_module") or NO_PROMPT_MODULE} if model else {}
@@ -33,13 +43,15 @@ def depth_table(name: str, metrics: dict) -> str:
         for cap, vals in caps.items():
             if cap in NOT_CAPS or not isinstance(vals, dict):
                 continue
-            row = f"{cond:<11} {cap:>4} " + " ".join(f"{vals.get(m, float('nan')):8.3f}" for m in METRICS)
+            row = f"{cond:<{width}} {cap:>4} " + " ".join(f"{vals.get(m, float('nan')):8.3f}" for m in METRICS)
             ci = ((caps.get("ci") or {}).get(cap) or {}).get("abs_rel")
             row += f"  {f'[{ci[0]:.3f}, {ci[1]:.3f}]' if ci else '-':>16}"
             flat = ((base.get("flat") or {}).get(cond) or {}).get(cap, {}).get("abs_rel")
             mean = ((base.get("mean_depth") or {}).get(cond) or {}).get(cap, {}).get("abs_rel")
             row += f"   {_cell(flat)}  {_cell(mean)}"
             lines.append(row)
+    if any(is_translated(c) for c in conditions):
+        lines.append(TRANSLATED_LINE)
     return "\n".join(lines)
 
 

@@ -13,6 +13,11 @@ those without ``gt_depth`` are counted and left out. GT is compared at its own r
 Condition keys of the metrics (:data:`CONDITION_KEYS`): RobotCar ``day-clear`` -> ``day`` and ``night`` ->
 ``night`` (paper Table 1's Day / Night blocks); nuScenes keeps ``day-clear``, ``night``, ``day-rain``
 (Table 2's columns; ``night`` = night-clear + night-rain as in md4all, docs/reference/datasets.md §2.1).
+
+A *translated* condition (:func:`translated_key`: ``night_translated``, ``day-rain_translated``) holds the day
+test frames translated to that condition by the dataset's CycleGAN (``eval.translated_day_test``,
+``pipeline/evaluation/translated.py``): the day frames' ids, GT and clusters with another image. Its frames keep
+their day frame id, so within a test set a frame is identified by :attr:`EvalFrame.key`.
 """
 
 from __future__ import annotations
@@ -34,14 +39,36 @@ CONDITION_KEYS: dict[str, dict[str, str]] = {
     "nuscenes": {"day-clear": "day-clear", "night": "night", "day-rain": "day-rain"},
 }
 FRAMES_FILE = "frames.parquet"
+#: the metrics key of a challenging condition's translated day frames: the condition's key + this
+TRANSLATED_SUFFIX = "_translated"
+
+
+def translated_key(condition: str) -> str:
+    """Metrics key of the day test frames translated to ``condition`` (a metrics key): ``night_translated``."""
+    return condition + TRANSLATED_SUFFIX
+
+
+def is_translated(condition: str) -> bool:
+    """Whether a metrics key names translated day frames (:func:`translated_key`)."""
+    return condition.endswith(TRANSLATED_SUFFIX)
+
+
+def rendered_key(condition: str) -> str:
+    """The condition a translated key stands beside (``night_translated`` -> ``night``); others unchanged."""
+    return condition[: -len(TRANSLATED_SUFFIX)] if is_translated(condition) else condition
 
 
 @dataclass(frozen=True)
 class EvalFrame:
-    frame_id: str
-    condition: str  # metrics key (CONDITION_KEYS)
-    image: Path  # the extracted network-side image
+    frame_id: str  # the manifest's frame id (a translated frame keeps its day frame's)
+    condition: str  # metrics key (CONDITION_KEYS, or translated_key of one)
+    image: Path  # the extracted network-side image (or its translation)
     gt: Path
+
+    @property
+    def key(self) -> str:
+        """Unique within a test set: the frame id, prefixed by the condition for a translated frame."""
+        return f"{self.condition}:{self.frame_id}" if is_translated(self.condition) else self.frame_id
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ The rule (pure functions, no resampling):
    also, whatever the interval, when a condition has fewer clusters than :data:`MIN_CLUSTERS` (below it the rule
    is not calibrated: with two or three clusters a variance cannot be estimated well enough for any interval).
 5. With one seed the seed component cannot be estimated: the interval then holds test-set noise only and the
-   result says so (``training_noise_included`` false).
+   result says so (``training_noise_included`` false), and so does every label made from it (:data:`ONE_SEED`).
 6. A claim over several comparisons ("Full is best": better than each other row) **holds** when every
    comparison holds at the chosen confidence (an intersection-union test: no correction needed), **does not
    hold** when at least one comparison goes the other way at the Bonferroni-corrected confidence
@@ -51,6 +51,8 @@ UNDECIDED = "cannot be decided"
 MIN_CLUSTERS = 5
 #: a variance component with at least this share of the total bounds the degrees of freedom (see _interval)
 SHARE_THAT_MATTERS = 0.1
+#: what every interval, description and label of a one-seed comparison says (step 5)
+ONE_SEED = "one seed: training noise is not in the interval"
 
 
 @dataclass(frozen=True)
@@ -178,7 +180,7 @@ def combine(holds_verdicts: Sequence[str], against_verdicts: Sequence[str]) -> s
 def describe(estimate: Estimate, confidence: float = 0.95) -> str:
     """One line: the difference, its interval and what noise the interval includes."""
     noise = (f"{estimate.seeds} seeds x {estimate.clusters} clusters" if estimate.training_noise_included else
-             f"{estimate.clusters} clusters, one seed: training noise is not in the interval")
+             f"{estimate.clusters} clusters, {ONE_SEED}")
     return (f"{estimate.mean:+.4f} [{estimate.low:+.4f}, {estimate.high:+.4f}] ({confidence:.0%}, t with "
             f"{estimate.df:.1f} df; {noise})")
 

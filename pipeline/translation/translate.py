@@ -12,6 +12,10 @@
   (paper §4.3: a day-trained model tested on night images translated to day). Written under
   ``data/translated/test-time/<dataset>/<target>`` with the frames' relative paths; read by ``evaluate``
   only with ``eval.test_time_translation: true``.
+* :func:`translate_day_test_frames`: the **day-clear test** targets translated to the target condition with
+  ``G_A`` (day -> target), the same generator as the training translations, written under
+  ``data/translated/day-test/<dataset>/<target>``; ``evaluate`` scores them against the day frames' own GT
+  with ``eval.translated_day_test: true`` (the transfer gap: translated night beside rendered night).
 * :func:`translate_folder`: any folder of PNG/JPEG images with any generator checkpoint.
 
 Inference is deterministic: ``torch.inference_mode``, no randomness, images in a fixed (sorted) order,
@@ -34,6 +38,7 @@ import pandas as pd
 import torch
 from torch import nn
 
+from pipeline.config import SOURCE_CONDITION
 from pipeline.data.errors import DataError
 from pipeline.data.images import read_rgb
 from pipeline.data.samples import frames_to_translate
@@ -152,6 +157,29 @@ def translate_test_frames(
         raise DataError(f"{frames_dir}: no test targets of condition {condition!r} to translate to day")
     return _translate_rows(checkpoint, frames_dir, rows, out, record | {"source": "test", "direction": "to-day"},
                            batch_size, device, progress, listed=[str(f) for f in rows["frame_id"]])
+
+
+def translate_day_test_frames(
+    checkpoint: Path,
+    frames_dir: Path,
+    df: pd.DataFrame,
+    out: Path,
+    record: dict,
+    batch_size: int = 4,
+    device: str = "cpu",
+    progress: Callable[[int, int], None] = lambda *_: None,
+) -> dict:
+    """Translate the day-clear test targets with ``checkpoint`` (a day -> target generator) into ``out``.
+
+    Same relative paths as in ``frames_dir`` (a translated image is found from its day frame's image path),
+    plus ``translated.json`` listing the frame ids; ``out`` is replaced atomically. DataError when the
+    manifest has no day-clear test target."""
+    rows = test_targets(df, SOURCE_CONDITION)
+    if rows.empty:
+        raise DataError(f"{frames_dir}: no {SOURCE_CONDITION} test targets to translate")
+    return _translate_rows(checkpoint, frames_dir, rows, out,
+                           record | {"source": "day-test", "direction": "to-target"}, batch_size, device, progress,
+                           listed=[str(f) for f in rows["frame_id"]])
 
 
 def record_unavailable(out: Path, record: dict, reason: str) -> dict:
