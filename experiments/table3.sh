@@ -10,7 +10,9 @@
 # Each run is one `dvc exp run` in the workspace (a commit under refs/exps named after the row and seed:
 # b-t3-full, b-t3-full-s1, ...), one after the other, seed by seed, so that an interrupted series still
 # holds complete seeds of every group it reached. Every run sets every key that any group varies, so a run
-# never inherits a setting of the run before it. A run that already exists is skipped.
+# never inherits a setting of the run before it. A run that already exists is skipped; FORCE=1 reruns it (its
+# training is restored from DVC's run cache when nothing it depends on changed: e.g. to score an older run
+# on conditions added to evaluate since).
 #
 # Cost on 2 CPU cores: the first run of a dataset also runs extraction, its CycleGANs, translation, pairs
 # and the pretraining (pretrain.steps_factor x a row's budget); after that a row is one bench-profile
@@ -19,7 +21,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="$PWD/.venv/bin:$PATH"
 
-BENCH=(-S synth.profile=bench -S extract.robotcar.test_stride=10 -S train.profile=bench -S train.threads=2)
+# the bench world; every row also scored on the day test frames translated by the GAN (the transfer gap)
+BENCH=(-S synth.profile=bench -S extract.robotcar.test_stride=10 -S train.profile=bench -S train.threads=2
+       -S eval.translated_day_test=true)
 ALL_SEEDS="0 1 2 3 4"
 
 # group -> "experiment-name|seeds|settings" (settings: the keys this group changes from the defaults below)
@@ -63,15 +67,15 @@ run_one() {  # group seed
   IFS='|' read -r name seeds settings <<<"${GROUP[$g]}"
   [[ " $seeds " == *" $seed "* ]] || return 0
   [[ $seed == 0 ]] || name="$name-s$seed"
-  if grep -qx -- "$name" <<<"$existing"; then echo "skip $name (exists)"; return 0; fi
+  if [[ -z "${FORCE:-}" ]] && grep -qx -- "$name" <<<"$existing"; then echo "skip $name (exists)"; return 0; fi
   dataset=robotcar; [[ $g == ns-* ]] && dataset=nuscenes
   local args=("${BENCH[@]}" -S "train.seed=$seed")
   declare -A value=()
   for kv in $DEFAULTS $settings; do value[${kv%%=*}]=${kv#*=}; done
   for k in $(printf '%s\n' "${!value[@]}" | sort); do args+=(-S "$k=${value[$k]}"); done
-  echo "== $name: dvc exp run -n $name ${args[*]} train@$dataset evaluate@$dataset"
+  echo "== $name: dvc exp run ${FORCE:+--force }-n $name ${args[*]} train@$dataset evaluate@$dataset"
   [[ -n "${DRY:-}" ]] && return 0
-  dvc exp run -n "$name" "${args[@]}" "train@$dataset" "evaluate@$dataset"
+  dvc exp run ${FORCE:+--force} -n "$name" "${args[@]}" "train@$dataset" "evaluate@$dataset"
 }
 
 for seed in ${SEEDS:-$ALL_SEEDS}; do
