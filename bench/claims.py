@@ -8,7 +8,7 @@
     .venv/bin/python bench/claims.py --from reports/bench_claims_runs      # rebuild from those copies alone
 
 Each role of :data:`pipeline.evaluation.claims.ROLES` names one or more experiments (``--role
-ROLE=EXP[,EXP...]``; defaults: the ``b-*`` names of ``experiments/bench_claims.sh``). Every name also takes
+ROLE=EXP[,EXP...]``; defaults: the ``b-*`` names of ``experiments/table3.sh``). Every name also takes
 the experiments named ``<name>-s<seed>`` (``dvc exp run --queue -n b-t3-full-s1 -S train.seed=1 ...``): the
 runs of one row are its seeds, read from each run's ``train.seed``; the runs of a row must differ in nothing
 else. The runs come from this repository's DVC experiments (their ``refs/exps`` commits, read with git) or,
