@@ -151,7 +151,7 @@ def command_line(name: str, params: dict, base: dict, targets: str) -> str:
                                                                              str(value).lower() if isinstance(
                                                                                  value, bool) else str(value))
             sets.append(f"-S {key}={text}")
-    return " ".join(["dvc exp run --queue -n", name, *sets, *([targets] if targets else [])])
+    return " ".join(["dvc exp run -n", name, *sets, *([targets] if targets else [])])
 
 
 def mean_depth_label(block: dict, dataset: str) -> str:
@@ -639,8 +639,9 @@ def main() -> None:
     except (ValueError, FileNotFoundError) as e:
         sys.exit(f"error: {e}")
     lines += ["## Cost of GCPA", ""] + cost_claim(sections, cfg) + [""]
-    lines += ["## Commands", "", "Each run, as queued (the params where it differs from this checkout's params.yaml), "
-              "then `dvc exp run --run-all --jobs 1`:", "", "```", *commands(sections), "```", ""]
+    lines += ["## Commands", "", "Each run (the params where it differs from this checkout's params.yaml; "
+              "`experiments/table3.sh` runs them one after another, or queue them with `--queue` and run "
+              "`dvc exp run --run-all --jobs 1`):", "", "```", *commands(sections), "```", ""]
     if missing:
         lines += [f"Experiments not found: {', '.join(missing)}.", ""]
     if args.notes.is_file():
