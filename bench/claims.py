@@ -582,6 +582,16 @@ def load_rows(source, roles: dict[str, dict[str, list[str]]]) -> tuple[dict, dic
     return loaded, rows, sorted(set(missing))
 
 
+def _shown_path(path: Path | None) -> str | None:
+    """``path`` relative to the repository when it lies inside it (no machine's absolute path in a report)."""
+    if path is None:
+        return None
+    try:
+        return path.resolve().relative_to(ROOT).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def commands(sections: dict) -> list[str]:
     out, seen = [], set()
     for sec in sections.values():
@@ -648,7 +658,7 @@ def main() -> None:
         lines += [args.notes.read_text().rstrip(), ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines))
-    args.json.write_text(json.dumps({"roles": roles, "source": str(args.from_folder or "refs/exps"),
+    args.json.write_text(json.dumps({"roles": roles, "source": _shown_path(args.from_folder) or "refs/exps",
                                      "confidence": confidence, "datasets": sections}, indent=2, default=float) + "\n")
     print("\n".join(lines))
     print(f"wrote {args.out} and {args.json}")

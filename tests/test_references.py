@@ -44,7 +44,7 @@ RETIRED_NAMES = ("formats.md", "models.md", "conditions.md", "paper.tex")
 REFERENCE_PAGES = ("raw_formats.md", "datasets.md", "model.md", "paper.md")
 #: files not scanned: generated reports (they follow the code when regenerated)
 PENDING = frozenset()
-PENDING_PREFIXES = ("reports/",)
+PENDING_PREFIXES: tuple[str, ...] = ()
 
 PATH_RE = re.compile(r"(?<![\w./<>{}$-])((?:" + "|".join(ROOTS) + r")/[\w./*-]*\w\.\w+)`{0,2}"
                      r"(?:\s*(§\s?[A-Z]?\d+(?:\.\d+)*))?")
