@@ -10,9 +10,10 @@
 # Each run is one `dvc exp run` in the workspace (a commit under refs/exps named after the row and seed:
 # b-t3-full, b-t3-full-s1, ...), one after the other, seed by seed, so that an interrupted series still
 # holds complete seeds of every group it reached. Every run sets every key that any group varies, so a run
-# never inherits a setting of the run before it. A run that already exists is skipped; FORCE=1 reruns it (its
-# training is restored from DVC's run cache when nothing it depends on changed: e.g. to score an older run
-# on conditions added to evaluate since).
+# never inherits a setting of the run before it. A run that already exists is skipped; RERUN=1 runs it again
+# under its name (the old commit is kept under refs/exps-replaced/): stages whose code, data and params did not
+# change come back from DVC's run cache, so e.g. an older row is scored on conditions added to evaluate since
+# without training again. (`dvc exp run --force` would instead rerun every stage upstream, the render included.)
 #
 # Cost on 2 CPU cores: the first run of a dataset also runs extraction, its CycleGANs, translation, pairs
 # and the pretraining (pretrain.steps_factor x a row's budget); after that a row is one bench-profile
@@ -60,22 +61,27 @@ groups=("$@")
 for g in "${groups[@]}"; do
   [[ -n "${GROUP[$g]+x}" ]] || { echo "unknown group '$g'; groups: ${ORDER[*]}" >&2; exit 2; }
 done
-existing=$(git for-each-ref refs/exps --format='%(refname:lstrip=-1)')
 
 run_one() {  # group seed
   local g=$1 seed=$2 name seeds settings dataset
   IFS='|' read -r name seeds settings <<<"${GROUP[$g]}"
   [[ " $seeds " == *" $seed "* ]] || return 0
   [[ $seed == 0 ]] || name="$name-s$seed"
-  if [[ -z "${FORCE:-}" ]] && grep -qx -- "$name" <<<"$existing"; then echo "skip $name (exists)"; return 0; fi
+  local old
+  old=$(git for-each-ref refs/exps --format='%(refname)' | grep -- "/$name\$" | head -1 || true)
+  if [[ -n $old && -z "${RERUN:-}" ]]; then echo "skip $name (exists)"; return 0; fi
   dataset=robotcar; [[ $g == ns-* ]] && dataset=nuscenes
   local args=("${BENCH[@]}" -S "train.seed=$seed")
   declare -A value=()
   for kv in $DEFAULTS $settings; do value[${kv%%=*}]=${kv#*=}; done
   for k in $(printf '%s\n' "${!value[@]}" | sort); do args+=(-S "$k=${value[$k]}"); done
-  echo "== $name: dvc exp run ${FORCE:+--force }-n $name ${args[*]} train@$dataset evaluate@$dataset"
+  echo "== $name: ${old:+(again) }dvc exp run -n $name ${args[*]} train@$dataset evaluate@$dataset"
   [[ -n "${DRY:-}" ]] && return 0
-  dvc exp run ${FORCE:+--force} -n "$name" "${args[@]}" "train@$dataset" "evaluate@$dataset"
+  if [[ -n $old ]]; then
+    git update-ref "refs/exps-replaced/$name" "$old"
+    dvc exp remove "$name"
+  fi
+  dvc exp run -n "$name" "${args[@]}" "train@$dataset" "evaluate@$dataset"
 }
 
 for seed in ${SEEDS:-$ALL_SEEDS}; do
