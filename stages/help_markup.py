@@ -5,6 +5,9 @@ HTML, so ``train.profiles.<p>.size`` would print as ``train.profiles..size``. :f
 backslash-escapes every ``<`` outside the code spans (inside a code span markdown keeps it as written);
 :class:`PlaceholderSafeGroup`, the app's group class, does so for every help text of the command tree once
 typer has built it, so a command's docstring and option help are written as they should read.
+
+The same pass blanks the type column of on/off flags (``--preview/--no-preview``, ``--help``), where typer would
+print ``<bool>`` beside a flag that takes no value.
 """
 
 from __future__ import annotations
@@ -39,10 +42,28 @@ def escape_command_tree(command) -> None:
     for param in command.params:
         if isinstance(getattr(param, "help", None), str):
             param.help = escape_placeholders(param.help)
+        hide_flag_type(param)
+    command.get_help_option = _help_option_without_type(command.get_help_option)
     subcommands = getattr(command, "commands", None)  # a group (typer's groups are not click.Group)
     if isinstance(subcommands, Mapping):
         for sub in subcommands.values():
             escape_command_tree(sub)
+
+
+def hide_flag_type(param) -> None:
+    """An on/off flag takes no value: an empty metavar keeps typer from printing ``<bool>`` in its type column."""
+    if getattr(param, "is_flag", False) and not getattr(param, "count", False):
+        param.metavar = ""
+
+
+def _help_option_without_type(get_help_option):
+    """``get_help_option`` whose ``--help`` option (built by click on demand) gets :func:`hide_flag_type`."""
+    def wrapped(ctx):
+        option = get_help_option(ctx)
+        if option is not None:
+            hide_flag_type(option)
+        return option
+    return wrapped
 
 
 class PlaceholderSafeGroup(TyperGroup):

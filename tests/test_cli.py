@@ -219,6 +219,17 @@ def test_every_help_keeps_its_placeholders():
     assert len(tree) > 20
 
 
+def test_flags_show_no_value_type_in_help():
+    # an on/off flag takes no value: its type column is empty, not "<bool>" (--help, --preview/--no-preview)
+    for path in [("synth",), ("train",), ()]:
+        result = _invoke([*path, "--help"], COLUMNS="300", TERMINAL_WIDTH="300")
+        assert result.exit_code == 0, result.output
+        shown = _normal(result.output)
+        assert "--help Show this message" in shown
+        assert "<bool>" not in shown, f"promptmono {' '.join(path)} --help: {shown}"
+    assert "--preview --no-preview Also write" in _normal(_invoke(["synth", "--help"], COLUMNS="300").output)
+
+
 # --- dvc beside the interpreter -------------------------------------------------------------------------------
 
 def test_dvc_is_found_beside_the_interpreter(tmp_path, monkeypatch):
