@@ -67,6 +67,8 @@ def synth_check(
     root: Annotated[Path, typer.Option(help="A tree written by `promptmono synth`.")],
     out: Annotated[Path, typer.Option(help="JSON file for the figures (a DVC metric).")],
     frames: Annotated[int, typer.Option(help="Frame pairs per sequence to measure.")] = 6,
+    workers: Annotated[Optional[int], typer.Option(help="Worker processes (default: synth.workers); the figures "
+                                                        "do not depend on it.")] = None,
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:
@@ -75,12 +77,12 @@ def synth_check(
     lidar-to-camera projection against the ground-truth depth, and how hard the world is (`realism`:
     paired renders of realism.check_frames frames, the GT depth spread and the mean-depth prior). The
     world is rebuilt from the params recorded in ROOT/synthetic_summary.json (those that wrote the
-    tree); only the realism section of --params is read."""
+    tree); only the realism section and synth.workers of --params are read."""
     from pipeline.synthetic.checks import run_checks
 
     cfg = load(params, set_)
     _require_tree(root)
-    report = run_checks(root, frames, cfg.realism)
+    report = run_checks(root, frames, cfg.realism, cfg.synth.workers if workers is None else workers)
     write_metrics(out, report)
     typer.echo(json.dumps(report, indent=2, sort_keys=True))
 
@@ -93,6 +95,8 @@ def _require_tree(root: Path) -> None:
 def synth_paired(
     root: Annotated[Path, typer.Option(help="A tree written by `promptmono synth`.")],
     out: Annotated[Path, typer.Option(help="Output: OUT/DATASET/CONDITION/ images, OUT/DATASET/paired.json.")],
+    workers: Annotated[Optional[int], typer.Option(help="Worker processes (default: synth.workers); the images "
+                                                        "do not depend on it.")] = None,
     params: ParamsOption = Path("params.yaml"),
     set_: SetOption = None,
 ) -> None:
@@ -113,5 +117,5 @@ def synth_paired(
     rc = cfg.extract.robotcar
     source = {"profile": summary["profile"], "seed": summary["seed"]}
     written = paired_writer.write_paired(plans, refs, root, rc.settings[rc.setting], tuple(cfg.extract.nuscenes.size),
-                                         out, source)
+                                         out, source, cfg.synth.workers if workers is None else workers)
     typer.echo(json.dumps(written, indent=2, sort_keys=True))

@@ -176,9 +176,19 @@ def test_nuscenes_val_scenes_share_streets_not_poses_across_conditions(tiny_tree
     )
 
 
-def test_figures_against_ground_truth(tiny_tree):
+@pytest.fixture(scope="module")
+def tiny_checks(tiny_tree):
+    return checks.run_checks(tiny_tree, pairs=3)
+
+
+def test_check_figures_do_not_depend_on_the_worker_count(tiny_tree, tiny_checks):
+    # the parts run whole on spawned workers; the report is the serial one, key for key
+    assert checks.run_checks(tiny_tree, pairs=3, workers=2) == tiny_checks
+
+
+def test_figures_against_ground_truth(tiny_checks):
     """The yardsticks on the tiny tree: warping, devkit projection, reader recovery."""
-    report = checks.run_checks(tiny_tree, pairs=3)
+    report = tiny_checks
     warp = report["warp_mae"]
     assert warp["robotcar"]["day-clear"]["warped_mae"] < 0.03
     assert warp["nuscenes"]["day-clear"]["warped_mae"] < 0.03

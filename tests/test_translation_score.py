@@ -99,6 +99,17 @@ def tiny_paired(tiny_tree, tmp_path_factory):
     return out
 
 
+def test_paired_renders_do_not_depend_on_the_worker_count(tiny_paired, tiny_tree, tmp_path):
+    # the fixture rendered on synth.workers (2) spawned workers; one worker writes the same bytes
+    out = tmp_path / "paired"
+    result = CliRunner().invoke(app, ["synth-paired", "--root", str(tiny_tree), "--out", str(out), "--workers", "1",
+                                      "--params", str(PARAMS)])
+    assert result.exit_code == 0, result.output
+    files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
+    assert len(files) > 10 and files == sorted(p.relative_to(tiny_paired) for p in tiny_paired.rglob("*") if p.is_file())
+    assert all((out / f).read_bytes() == (tiny_paired / f).read_bytes() for f in files)
+
+
 def _extracted_image(frames, df, condition: str, t_us: int):
     row = df[(df["timestamp_us"] == t_us) & (df["condition"] == condition) & (df["split"] == "test")]
     assert len(row) == 1, (condition, t_us)

@@ -34,6 +34,7 @@ from pipeline.synthetic import paired, robotcar_writer
 from pipeline.synthetic import realism as rz
 from pipeline.synthetic.generate import SUMMARY_FILE, Plans, make_plans
 from pipeline.synthetic.nuscenes_check import devkit_projection_check
+from pipeline.utils.workers import map_unordered
 
 
 def warp_error(
@@ -263,31 +264,59 @@ def nuscenes_depth_figures(root: Path, plans: Plans, rcfg: RealismConfig) -> dic
                           "scene (one per street)")
 
 
-def realism_checks(root: Path, cfg: SynthConfig, profile: str, seed: int, rcfg: RealismConfig) -> dict:
-    """The ``realism`` block of the metrics (module docstring)."""
+def dataset_realism(root: Path, cfg: SynthConfig, profile: str, seed: int, rcfg: RealismConfig,
+                    dataset: str) -> dict:
+    """One dataset's entry of the ``realism`` block (module docstring)."""
     plans = make_plans(cfg, profile, seed)
-    twin = paired.noise_twin(plans)
-    refs = {"robotcar": paired.robotcar_check_frames(plans, rcfg.check_frames),
-            "nuscenes": paired.nuscenes_check_frames(plans, rcfg.check_frames)}
-    depth = {"robotcar": robotcar_depth_figures, "nuscenes": nuscenes_depth_figures}
-    out = {ds: appearance_figures(plans, twin, refs[ds]) | depth[ds](root, plans, rcfg) for ds in refs}
-    return out | {"definitions": "pipeline/synthetic/realism.py"}
+    if dataset == "robotcar":
+        refs, depth = paired.robotcar_check_frames(plans, rcfg.check_frames), robotcar_depth_figures
+    else:
+        refs, depth = paired.nuscenes_check_frames(plans, rcfg.check_frames), nuscenes_depth_figures
+    return appearance_figures(plans, paired.noise_twin(plans), refs) | depth(root, plans, rcfg)
 
 
-def run_checks(root: Path, pairs: int = 6, rcfg: RealismConfig | None = None) -> dict:
-    """All figures for a tree written by ``promptmono synth`` (its own params are read from the tree)."""
+#: the independent parts of the checks, the costliest first (each one runs whole on one worker)
+PARTS = ("realism/robotcar", "realism/nuscenes", "warp+reader/robotcar", "warp/nuscenes", "devkit/nuscenes")
+
+
+def run_part(task: tuple) -> tuple[str, dict]:
+    """``(part, figures)`` of one of :data:`PARTS`; ``task`` = (part, root, cfg, profile, seed, pairs, rcfg)."""
+    part, root, cfg, profile, seed, pairs, rcfg = task
+    if part.startswith("realism/"):
+        return part, dataset_realism(root, cfg, profile, seed, rcfg, part.split("/")[1])
+    if part == "warp+reader/robotcar":
+        return part, robotcar_checks(root, cfg, profile, seed, pairs)
+    if part == "warp/nuscenes":
+        return part, nuscenes_warp_checks(root, pairs)
+    if part == "devkit/nuscenes":
+        return part, devkit_projection_check(root / "nuscenes")
+    raise ValueError(f"unknown check part {part!r}; parts: {', '.join(PARTS)}")
+
+
+def _init_worker() -> None:
+    cv2.setNumThreads(1)
+
+
+def run_checks(root: Path, pairs: int = 6, rcfg: RealismConfig | None = None, workers: int = 1) -> dict:
+    """All figures for a tree written by ``promptmono synth`` (its own params are read from the tree), its
+    :data:`PARTS` on ``workers`` processes (the figures do not depend on the count)."""
     summary = json.loads((root / SUMMARY_FILE).read_text())
     cfg = build(SynthConfig, summary["params"], "synth")
-    rc = robotcar_checks(root, cfg, summary["profile"], summary["seed"], pairs)
-    devkit = devkit_projection_check(root / "nuscenes")
+    tasks = [(part, root, cfg, summary["profile"], summary["seed"], pairs, rcfg or RealismConfig()) for part in PARTS]
+    if workers > 1:
+        figures = dict(map_unordered(run_part, tasks, workers, what="synth-check", initializer=_init_worker))
+    else:
+        figures = dict(run_part(task) for task in tasks)
+    devkit = figures["devkit/nuscenes"]
     return {
         "profile": summary["profile"],
         "render_scale": summary["render_scale"],
-        "warp_mae": {"robotcar": rc["warp"], "nuscenes": nuscenes_warp_checks(root, pairs)},
-        "robotcar_reader_vs_render": rc["reader"],
+        "warp_mae": {"robotcar": figures["warp+reader/robotcar"]["warp"], "nuscenes": figures["warp/nuscenes"]},
+        "robotcar_reader_vs_render": figures["warp+reader/robotcar"]["reader"],
         "nuscenes_devkit_projection": {
             k: devkit[k]
             for k in ("median_rel_error", "p90_rel_error", "n_points", "n_samples", "structure_ok", "verify_setup")
         },
-        "realism": realism_checks(root, cfg, summary["profile"], summary["seed"], rcfg or RealismConfig()),
+        "realism": {"robotcar": figures["realism/robotcar"], "nuscenes": figures["realism/nuscenes"],
+                    "definitions": "pipeline/synthetic/realism.py"},
     }

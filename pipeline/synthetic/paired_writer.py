@@ -33,6 +33,7 @@ from pipeline.synthetic import robotcar_writer
 from pipeline.synthetic.generate import Plans
 from pipeline.synthetic.paired import FrameRef, Rendered, dataset_conditions, render
 from pipeline.utils.atomic import atomic_directory, atomic_write_text
+from pipeline.utils.workers import map_unordered
 
 IMAGE_EXT = {"robotcar": ".png", "nuscenes": ns_extract.IMAGE_EXT}
 
@@ -59,40 +60,66 @@ def nuscenes_processed(rendered: Rendered, size: tuple[int, int]) -> bytes:
     return ns_extract.encode_image(bgr, size)
 
 
-def write_dataset(folder: Path, plans: Plans, frames: list[FrameRef], process: Callable[[Rendered], bytes],
-                  record: dict) -> dict:
-    """Render ``frames`` under each of their dataset's conditions, ``process`` them, write them and
-    ``paired.json`` (``record`` + conditions and frame names) into ``folder``; returns the record."""
-    dataset = frames[0].dataset
-    conditions = dataset_conditions(plans, dataset)
-    distortion = robotcar_writer.distortion_maps(plans.robotcar.profile) if dataset == "robotcar" else None
-    for ref in frames:
-        for condition in conditions:
-            path = paired_renders.image_path(folder, condition, ref.name, IMAGE_EXT[dataset])
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_bytes(process(render(plans, ref, condition, distortion)))
-    record = record | {"dataset": dataset, "conditions": conditions, "frames": [ref.name for ref in frames],
-                       "image_ext": IMAGE_EXT[dataset]}
-    atomic_write_text(folder / paired_renders.RECORD_FILE, json.dumps(record, indent=2, sort_keys=True) + "\n")
-    return record
+#: the renderer's state in a render worker (and in this process for one worker): plans, distortion, processing
+_WORKER: dict = {}
+
+
+def processors(raw_root: Path, robotcar_setting: CropSetting,
+               nuscenes_size: tuple[int, int]) -> dict[str, Callable[[Rendered], bytes]]:
+    """dataset -> the function that turns a render into the extractor's bytes."""
+    maps = robotcar_crop_maps(raw_root / "robotcar", robotcar_setting)
+    return {"robotcar": partial(robotcar_processed, maps=maps), "nuscenes": partial(nuscenes_processed, size=nuscenes_size)}
+
+
+def processing_description(dataset: str, robotcar_setting: CropSetting, nuscenes_size: tuple[int, int]) -> str:
+    if dataset == "robotcar":
+        return f"extraction crop {list(robotcar_setting.crop)} -> {list(robotcar_setting.size)}"
+    return f"extraction resize to {list(nuscenes_size)}"
+
+
+def _init_worker(plans: Plans, raw_root: Path, robotcar_setting: CropSetting, nuscenes_size: tuple[int, int]) -> None:
+    cv2.setNumThreads(1)
+    _WORKER.update(plans=plans, process=processors(raw_root, robotcar_setting, nuscenes_size),
+                   distortion={"robotcar": robotcar_writer.distortion_maps(plans.robotcar.profile)})
+
+
+def render_processed(task: tuple[FrameRef, str]) -> tuple[FrameRef, str, bytes]:
+    """``(ref, condition, bytes)``: one frame rendered under one condition and processed as extracted."""
+    ref, condition = task
+    rendered = render(_WORKER["plans"], ref, condition, _WORKER["distortion"].get(ref.dataset))
+    return ref, condition, _WORKER["process"][ref.dataset](rendered)
 
 
 def write_paired(plans: Plans, refs: dict[str, list[FrameRef]], raw_root: Path, robotcar_setting: CropSetting,
-                 nuscenes_size: tuple[int, int], out: Path, source: dict) -> dict:
+                 nuscenes_size: tuple[int, int], out: Path, source: dict, workers: int = 1) -> dict:
     """Every ``refs[dataset]`` frame under each of the dataset's conditions, processed as extracted, in the
-    layout of :mod:`pipeline.data.paired_renders` (``out`` replaced atomically); returns frames and conditions
-    per dataset. ``raw_root`` is the synthetic tree (``<raw_root>/<dataset>``: the raw root of the frames)."""
+    layout of :mod:`pipeline.data.paired_renders` (``out`` replaced atomically), rendered on ``workers``
+    processes (the bytes do not depend on the count); returns frames and conditions per dataset. ``raw_root``
+    is the synthetic tree (``<raw_root>/<dataset>``: the raw root of the frames)."""
+    conditions = {dataset: dataset_conditions(plans, dataset) for dataset in refs}
+    tasks = [(ref, condition) for dataset, frames in refs.items() for ref in frames for condition in conditions[dataset]]
+    init = (plans, raw_root, robotcar_setting, nuscenes_size)
     summary = {}
     with atomic_directory(out) as tmp:
+        if workers > 1:
+            results = map_unordered(render_processed, tasks, workers, what="the paired renders",
+                                    initializer=_init_worker, initargs=init)
+        else:
+            _init_worker(*init)
+            results = map(render_processed, tasks)
+        try:
+            for ref, condition, data in results:
+                path = paired_renders.image_path(tmp / ref.dataset, condition, ref.name, IMAGE_EXT[ref.dataset])
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+        finally:
+            _WORKER.clear()
         for dataset, frames in refs.items():
-            if dataset == "robotcar":
-                maps = robotcar_crop_maps(raw_root / dataset, robotcar_setting)
-                process = partial(robotcar_processed, maps=maps)
-                processing = f"extraction crop {list(robotcar_setting.crop)} -> {list(robotcar_setting.size)}"
-            else:
-                process = partial(nuscenes_processed, size=nuscenes_size)
-                processing = f"extraction resize to {list(nuscenes_size)}"
-            base = {"raw_root": str(raw_root / dataset), "processing": processing, "source": source}
-            rec = write_dataset(tmp / dataset, plans, frames, process, base)
-            summary[dataset] = {"frames": len(frames), "conditions": rec["conditions"]}
+            record = {"raw_root": str(raw_root / dataset), "source": source, "dataset": dataset,
+                      "processing": processing_description(dataset, robotcar_setting, nuscenes_size),
+                      "conditions": conditions[dataset], "frames": [ref.name for ref in frames],
+                      "image_ext": IMAGE_EXT[dataset]}
+            atomic_write_text(tmp / dataset / paired_renders.RECORD_FILE,
+                              json.dumps(record, indent=2, sort_keys=True) + "\n")
+            summary[dataset] = {"frames": len(frames), "conditions": conditions[dataset]}
     return summary
