@@ -28,10 +28,11 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "bench"))
 
+from train_step_time import make_batch  # noqa: E402
+
 from pipeline.config import LossConfig, ModelConfig  # noqa: E402
 from pipeline.models.depth_net import DepthNet  # noqa: E402
 from pipeline.train.step import training_losses  # noqa: E402
-from train_step_time import make_batch  # noqa: E402
 
 VARIANTS = {
     "baseline": (ModelConfig(gcpa=False), LossConfig(sd_weight=0)),

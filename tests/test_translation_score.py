@@ -106,7 +106,8 @@ def test_paired_renders_do_not_depend_on_the_worker_count(tiny_paired, tiny_tree
                                       "--params", str(PARAMS)])
     assert result.exit_code == 0, result.output
     files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
-    assert len(files) > 10 and files == sorted(p.relative_to(tiny_paired) for p in tiny_paired.rglob("*") if p.is_file())
+    expected = sorted(p.relative_to(tiny_paired) for p in tiny_paired.rglob("*") if p.is_file())
+    assert len(files) > 10 and files == expected
     assert all((out / f).read_bytes() == (tiny_paired / f).read_bytes() for f in files)
 
 

@@ -68,7 +68,8 @@ def processors(raw_root: Path, robotcar_setting: CropSetting,
                nuscenes_size: tuple[int, int]) -> dict[str, Callable[[Rendered], bytes]]:
     """dataset -> the function that turns a render into the extractor's bytes."""
     maps = robotcar_crop_maps(raw_root / "robotcar", robotcar_setting)
-    return {"robotcar": partial(robotcar_processed, maps=maps), "nuscenes": partial(nuscenes_processed, size=nuscenes_size)}
+    return {"robotcar": partial(robotcar_processed, maps=maps),
+            "nuscenes": partial(nuscenes_processed, size=nuscenes_size)}
 
 
 def processing_description(dataset: str, robotcar_setting: CropSetting, nuscenes_size: tuple[int, int]) -> str:
@@ -97,7 +98,8 @@ def write_paired(plans: Plans, refs: dict[str, list[FrameRef]], raw_root: Path, 
     processes (the bytes do not depend on the count); returns frames and conditions per dataset. ``raw_root``
     is the synthetic tree (``<raw_root>/<dataset>``: the raw root of the frames)."""
     conditions = {dataset: dataset_conditions(plans, dataset) for dataset in refs}
-    tasks = [(ref, condition) for dataset, frames in refs.items() for ref in frames for condition in conditions[dataset]]
+    tasks = [(ref, condition) for dataset, frames in refs.items() for ref in frames
+             for condition in conditions[dataset]]
     init = (plans, raw_root, robotcar_setting, nuscenes_size)
     summary = {}
     with atomic_directory(out) as tmp:
