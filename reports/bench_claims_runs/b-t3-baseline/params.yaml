@@ -557,6 +557,7 @@ eval:
   bootstrap_resamples: 2000
   bootstrap_seed: 0
   test_time_translation: false
+  translated_day_test: true
 realism:
   check_frames: 6
   score_frames: 8
