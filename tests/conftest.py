@@ -158,3 +158,19 @@ def tiny_nuscenes(tiny_tree, tmp_path_factory) -> dict:
 
     root = built_once(tmp_path_factory, "nuscenes_frames", build)
     return {"frames": root / "nuscenes", "summary": json.loads((root / "extract_summary.json").read_text())}
+
+
+def write_untrained_model(path: Path, size: tuple[int, int]) -> Path:
+    """A ``model.pt`` of an untrained default DepthNet (seed 0) for RobotCar at network ``size`` [W, H], in the
+    layout ``promptmono train`` writes: evaluation tests score it without training one."""
+    from pipeline.config import ModelConfig, to_dict
+    from pipeline.models.depth_net import DepthNet
+
+    torch.manual_seed(0)
+    cfg = ModelConfig()
+    torch.save({"format": "promptmono-depth/1", "dataset": "robotcar", "size": list(size),
+                "depth": DepthNet(cfg).state_dict(), "pose": None,
+                "params": {"model": to_dict(cfg), "train": {"data": "translated", "profile": "tiny"},
+                           "pose": {"source": "gt"}},
+                "steps": 0}, path)
+    return path

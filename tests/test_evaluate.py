@@ -23,6 +23,7 @@ from pipeline.evaluation.protocols import ProtocolError, get_protocol, select_pi
 from pipeline.evaluation.testset import load_gt, read_test_set
 from pipeline.models.depth_net import DepthNet
 from stages.evaluate import evaluate
+from tests.conftest import write_untrained_model
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "params.yaml"
@@ -40,15 +41,7 @@ def frames(tiny_robotcar) -> Path:
 
 @pytest.fixture(scope="module")
 def model_file(tmp_path_factory) -> Path:
-    torch.manual_seed(0)
-    cfg = ModelConfig()
-    path = tmp_path_factory.mktemp("model") / "model.pt"
-    torch.save({"format": "promptmono-depth/1", "dataset": "robotcar", "size": list(SIZE),
-                "depth": DepthNet(cfg).state_dict(), "pose": None,
-                "params": {"model": to_dict(cfg), "train": {"data": "translated", "profile": "tiny"},
-                           "pose": {"source": "gt"}},
-                "steps": 0}, path)
-    return path
+    return write_untrained_model(tmp_path_factory.mktemp("model") / "model.pt", SIZE)
 
 
 def _app() -> typer.Typer:

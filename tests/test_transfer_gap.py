@@ -12,7 +12,6 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from pipeline.config import ModelConfig, to_dict
 from pipeline.config.evaluation import EvalConfig
 from pipeline.data.errors import DataError
 from pipeline.data.images import read_rgb
@@ -22,8 +21,7 @@ from pipeline.evaluation.evaluate import run_evaluation
 from pipeline.evaluation.tables import depth_table
 from pipeline.evaluation.testset import read_test_set
 from pipeline.evaluation.translated import add_translated_conditions
-from pipeline.models.depth_net import DepthNet
-from tests.conftest import PARAMS
+from tests.conftest import PARAMS, write_untrained_model
 
 SIZE = (128, 64)  # network input [W, H] of the test model
 
@@ -36,14 +34,7 @@ def frames(tiny_robotcar) -> Path:
 
 @pytest.fixture(scope="module")
 def model_file(tmp_path_factory) -> Path:
-    torch.manual_seed(0)
-    cfg = ModelConfig()
-    path = tmp_path_factory.mktemp("model") / "model.pt"
-    torch.save({"format": "promptmono-depth/1", "dataset": "robotcar", "size": list(SIZE),
-                "depth": DepthNet(cfg).state_dict(), "pose": None,
-                "params": {"model": to_dict(cfg), "train": {"data": "translated", "profile": "tiny"},
-                           "pose": {"source": "gt"}}, "steps": 0}, path)
-    return path
+    return write_untrained_model(tmp_path_factory.mktemp("model") / "model.pt", SIZE)
 
 
 def _day_targets(frames: Path) -> pd.DataFrame:
