@@ -126,7 +126,7 @@ synth:
         motion_blur_taps: 4
         glare_downsample: 4
         glossy_downsample: 2
-    default:                # the demo (make demo <= 7 min in all): ~1.5 min on 2 cores
+    default:                # the demo (make demo): 2-3 min on 2 cores
       render_scale: 0.3     # 384x288 rays for a 1280x960 frame (training runs at 192x96)
       robotcar:
         chunks: 6
@@ -251,7 +251,7 @@ translation:
       flip: true                      # random horizontal flips
       sample_images: 2                # held-out day images in the sample grid (dvclive)
       sample_every: 1                 # epochs between sample grids (and the last epoch)
-    demo:                             # the embedded demo: ~25 s per GAN on 2 CPU cores (make demo <= 7 min)
+    demo:                             # the embedded demo (make demo): 40-50 s per GAN on 2 CPU cores
       ngf: 16                         # 1/4 width ...
       n_blocks: 3                     # ... and 3 blocks: 272,515 generator parameters instead of 11.4 M
       ndf: 16                         # 1/4 width PatchGAN: 175,089 parameters instead of 2,764,737
@@ -368,7 +368,7 @@ train:
       checkpoint_every: 100
       log_every: 10
       preview_every: 200
-    demo:                             # make demo on 2 CPU cores (<= 7 min in all): 40 steps, ~50 s per dataset
+    demo:                             # make demo: 40 steps, 50-70 s per dataset on 2 CPU cores
       size: {robotcar: [192, 96], nuscenes: [192, 96]}
       epochs: 5
       batch_size: 8
@@ -384,7 +384,7 @@ pretrain:
   # The shared in-domain encoder, a stand-in for ImageNet weights (docs/pretraining.md). With model.init: pretrained
   # every training row of a dataset starts its encoder from one Monodepth2 run (baseline decoder, no L_sd, day-clear
   # images only; the rows' pose.source, losses and size; it starts from model.pretrained) and a fresh decoder.
-  # Off by default: on the demo profile it adds 4x the demo's training time (make demo <= 7 min).
+  # Off by default: on the demo profile it would add 4x the demo's training time to make demo.
   steps_factor: 4                     # its budget: this many times a row's train.profiles.<profile> (epochs x 4)
   seed: 0                             # its init and data order (not train.seed: a row's seeds share one encoder)
 

@@ -20,6 +20,8 @@ metrics and is left out). It writes
 * one table per dataset: every row's abs_rel and a1 per condition at the primary cap (one seed: the value
   and evaluate's image-level bootstrap interval; several: the mean ± standard deviation over seeds), the
   trivial baselines, the depth net's parameters, and the CPU cost (train and evaluate wall seconds);
+* the claims at a glance: one table line per comparison (difference, interval, verdict, every seed's own
+  difference), and the prompt module's selection per condition over a row's seeds (:func:`prompt_summary`);
 * the paper's claims (:func:`pipeline.evaluation.claims.paper_claims`), each decided by
   :mod:`pipeline.evaluation.verdict` over seeds x clusters of test images, with each seed's own difference and
   each row's mean ± seed standard deviation beside it;
@@ -379,7 +381,7 @@ def sensitivity_lines(rows: list[dict], confidence: float) -> list[str]:
 def claims_intro(dataset: str, cap: str, clusters: dict[str, int], cfg, confidence: float) -> list[str]:
     unit = cluster_unit(dataset, cfg.eval.cluster_stretch_m, cfg.eval.cluster_fallback_frames)
     counts = ", ".join(f"{c} {n}" for c, n in clusters.items())
-    return [f"### {dataset}: the paper's claims", "",
+    return [f"### {dataset}: the paper's claims in full", "",
             f"Decided from abs_rel at {cap} by `pipeline/evaluation/verdict.py`: for every seed and every cluster of "
             f"test images ({cluster_plural(dataset)}; a cluster: a {unit}; per condition: {counts}) the mean "
             "per-image difference (paired on the same images; unpaired for one row's challenging vs day images); "
@@ -394,6 +396,96 @@ def claims_intro(dataset: str, cap: str, clusters: dict[str, int], cfg, confiden
 
 
 # ---------------------------------------------------------------------------------------------- one dataset
+
+
+#: what the at-a-glance tables show (the rule itself is described under the claims in full)
+GLANCE_INTRO = ("Each of the paper's claims as decided by the project's verdict rule (the next sections give the rule "
+                "and every figure behind each line). A difference is the first row's abs_rel minus the second's "
+                "(\"x better than y\": negative where x is better), or, for one row on two image sets, the first "
+                "set's minus the second's; \"per seed\" is each training seed's own difference.")
+
+
+def glance_lines(results: list[ClaimResult], confidence: float) -> list[str]:
+    """Every claim that ran, one line per comparison: the claim and its verdict (on its first comparison), the
+    comparison, its difference and interval, that comparison's own verdict, seeds x clusters and each seed's
+    difference; the claims that did not run on one line after the table."""
+    head = ["claim", "verdict", "comparison", f"abs_rel difference [{100 * confidence:g} %]", "this comparison",
+            "seeds x clusters", "per seed"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        for i, c in enumerate(r.results):
+            e = c.estimate
+            cells = [r.claim.text if i == 0 else "", f"**{r.label}**" if i == 0 else "", c.comparison.describe(),
+                     _interval(e), c.label, f"{e.seeds} x {e.clusters}",
+                     ", ".join(f"{d:+.3f}" for d in e.per_seed)]
+            lines.append("| " + " | ".join(cells) + " |")
+    not_run = [r for r in results if not r.results]
+    if not_run:
+        lines += ["", "Not run: " + "; ".join(f"{r.claim.text} (needs {', '.join(r.missing)})" for r in not_run)
+                  + "."]
+    return lines
+
+
+def _prompt_block(run: dict, dataset: str) -> dict | None:
+    block = run["metrics"][f"metrics/{dataset}.json"].get("prompt")
+    return block if block and block.get("module") not in (None, "none") else None
+
+
+def prompt_summary(present: dict[str, list[dict]], dataset: str) -> dict[str, dict]:
+    """Role -> the prompt module's figures per condition over its runs (evaluate's ``prompt`` block,
+    pipeline/evaluation/prompt_eval.py): means over seeds of entropy, top weight and the prompt path's variation
+    against the feature's, the learned scale's range, and per non-reference condition the mix distance to the
+    reference condition with its permutation null and how many seeds exceed it."""
+    out = {}
+    for role, runs in present.items():
+        blocks = [b for r in runs if (b := _prompt_block(r, dataset))]
+        if not blocks:
+            continue
+        first = blocks[0]
+        conditions = {}
+        for cond in first["conditions"]:
+            per = [b["conditions"][cond] for b in blocks if cond in b["conditions"]]
+            entry = {k: _mean([p.get(k) for p in per]) for k in ("entropy", "top_weight", "path_std_to_feature_std")}
+            mixes = [b["mix_distance"][cond] for b in blocks if cond in b.get("mix_distance", {})]
+            if mixes:
+                entry["mix_distance"] = {
+                    "total_variation": _mean([m["total_variation"] for m in mixes]),
+                    "null_high": _mean([m["null_high"] for m in mixes]),
+                    "seeds_above_null": sum(m["total_variation"] > m["null_high"] for m in mixes),
+                    "seeds": len(mixes)}
+            conditions[cond] = entry
+        out[role] = {"module": first["module"], "prompts": first.get("prompts"), "runs": len(blocks),
+                     "entropy_max": first.get("entropy_max"), "reference": first.get("reference"),
+                     "scale_min": min(b["scale"]["min"] for b in blocks),
+                     "scale_max": max(b["scale"]["max"] for b in blocks), "conditions": conditions}
+    return out
+
+
+def prompt_lines(summary: dict[str, dict], confidence: float) -> list[str]:
+    """The prompt module's table: how far its selection is from uniform and whether it differs by condition."""
+    lines = ["How the prompt module selects its prompts on the test images (evaluate's `prompt` figures, "
+             "pipeline/evaluation/prompt_eval.py; means over a row's seeds): the selection's entropy (uniform = the "
+             "maximum), the top prompt's weight (uniform = 1/N), the learned scale of the logits over heads and "
+             "seeds (initialised at 1), the prompt path's variation across images against the feature's, and the "
+             "total variation between the condition's mean mix and the reference condition's beside the "
+             f"permutation null's {100 * confidence:g} % quantile (what it reaches when the conditions share one "
+             "mix), with the seeds whose distance exceeds it.", "",
+             "| row | condition | entropy (max) | top weight (1/N) | scale range | path sd / feature sd "
+             f"| mix distance to the reference | null {100 * confidence:g} % | seeds above |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for role, s in summary.items():
+        n, emax = s["prompts"], s["entropy_max"]
+        for i, (cond, e) in enumerate(s["conditions"].items()):
+            m = e.get("mix_distance")
+            mix = [f"{m['total_variation']:.4f}", f"{m['null_high']:.4f}", f"{m['seeds_above_null']} of {m['seeds']}"] \
+                if m else ["(reference)" if cond == s["reference"] else "", "", ""]
+            cells = [LABELS[role] if i == 0 else "", cond,
+                     f"{e['entropy']:.4f} ({emax:.4f})" if e["entropy"] is not None else "",
+                     f"{e['top_weight']:.3f} ({1 / n:.3f})" if e["top_weight"] is not None and n else "",
+                     f"{s['scale_min']:.4f}-{s['scale_max']:.4f}" if i == 0 else "",
+                     f"{e['path_std_to_feature_std']:.3f}" if e["path_std_to_feature_std"] is not None else "", *mix]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def dataset_section(source, dataset: str, rows: dict[str, list[dict]], base_params: dict, cfg,
@@ -428,6 +520,11 @@ def dataset_section(source, dataset: str, rows: dict[str, list[dict]], base_para
     challenging = [c for c in conditions if c != spec["day"]]
     results = evaluate_claims(paper_claims(challenging, spec["day"], roles=tuple(tables)), tables, spec["cap"],
                               confidence=confidence)
+    lines += ["", f"### {dataset}: the claims at a glance", "", GLANCE_INTRO, ""] + glance_lines(results, confidence)
+    prompts = prompt_summary(present, dataset)
+    if prompts:
+        lines += ["", f"### {dataset}: the prompt module's selection", ""] + prompt_lines(prompts, confidence)
+        out["prompt"] = prompts
     lines += [""] + claims_intro(dataset, cap, clusters, cfg, confidence) + claim_lines(results, confidence)
     out["claims"] = [claim_json(r) for r in results]
     diagnostics = [c for c in evaluate_claims(diagnostic_claims([spec["day"], *challenging]), tables, spec["cap"],
@@ -436,7 +533,8 @@ def dataset_section(source, dataset: str, rows: dict[str, list[dict]], base_para
         lines += ["", f"### {dataset}: beyond the paper's claims", "",
                   "The same rule on the rows the paper has no counterpart of: what the former BatchNorm behaviour of "
                   "L_sd's easy pass did, what the shared pretrained encoder gives, and the paper's own regime "
-                  "(learned poses, the depth net as its own teacher).", ""] + claim_lines(diagnostics, confidence)
+                  "(learned poses, the depth net as its own teacher).", ""] + glance_lines(diagnostics, confidence)
+        lines += [""] + claim_lines(diagnostics, confidence)
         out["diagnostics"] = [claim_json(r) for r in diagnostics]
     sensitivity = design_sensitivity(results, confidence)
     if sensitivity:

@@ -359,3 +359,61 @@ def test_bench_claims_reports_the_rows_beyond_the_paper_and_what_the_design_can_
     assert row["smallest_decided_difference"] > row["half_width"] and row["seeds"] == 3
     assert 0 <= row["seed_share_of_variance"] <= 1
     assert "what this design can decide" in (out / "c.md").read_text()
+
+
+def _prompt_block(entropy: float, top: float, scale: tuple[float, float], night_tv: float, null: float) -> dict:
+    cond = {"entropy": entropy, "top_weight": top, "path_std_to_feature_std": 0.1}
+    return {"module": "gcpa", "prompts": 5, "entropy_max": float(np.log(5)), "reference": "day",
+            "scale": {"min": scale[0], "max": scale[1], "mean": sum(scale) / 2},
+            "conditions": {"day": cond, "night": dict(cond, path_std_to_feature_std=0.3)},
+            "mix_distance": {"night": {"total_variation": night_tv, "null_high": null, "ci": [0, 1], "p_value": 0.5}}}
+
+
+def test_bench_claims_tabulates_each_claim_and_the_prompt_selection_over_seeds(tmp_path, monkeypatch):
+    import json
+    import sys
+    from pathlib import Path
+
+    import bench.claims as bench
+
+    monkeypatch.setattr(bench, "parameter_summary", lambda model, pose: {"depth_net": 100, "prompt_breakdown": {}})
+    runs = tmp_path / "runs"
+    for name, seed, sd, effect in (("b-t3-baseline", 0, 0, 0.0), ("b-t3-baseline-s1", 1, 0, 0.0),
+                                   ("b-t3-with-gcpa", 0, 0, -0.02), ("b-t3-with-gcpa-s1", 1, 0, -0.03)):
+        _bench_run(runs, name, seed, sd, effect)
+    # the GCPA rows' prompt figures: seed 0's night mix is beyond its null, seed 1's is not
+    for name, block in (("b-t3-with-gcpa", _prompt_block(1.60, 0.22, (0.99, 1.01), 0.006, 0.004)),
+                        ("b-t3-with-gcpa-s1", _prompt_block(1.50, 0.30, (0.98, 1.00), 0.002, 0.004))):
+        path = runs / name / "metrics" / "robotcar.json"
+        metrics = json.loads(path.read_text())
+        params = runs / name / "params.yaml"
+        params.write_text(params.read_text().replace("gcpa: false", "gcpa: true"))
+        metrics["prompt"], metrics["model"]["prompt_module"] = block, "gcpa"
+        path.write_text(json.dumps(metrics))
+    out = tmp_path / "out"
+    out.mkdir()
+    monkeypatch.setattr(sys, "argv", ["claims.py", "--from", str(runs), "--out", str(out / "c.md"), "--json",
+                                      str(out / "c.json"), "--notes", str(out / "none.md"), "--params",
+                                      str(Path(__file__).resolve().parents[1] / "params.yaml")])
+    bench.main()
+    text = (out / "c.md").read_text()
+    doc = json.loads((out / "c.json").read_text())["datasets"]["robotcar"]
+    # at a glance: one line for the GCPA claim with its interval and both seeds' own differences
+    claim = next(c for c in doc["claims"] if c["key"] == "gcpa_helps_night")["comparisons"][0]
+    (line,) = [x for x in text.splitlines() if x.startswith("| GCPA helps at night |")]
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[2] == "with_gcpa better than baseline (night)"
+    assert cells[3] == f"{claim['difference']:+.4f} [{claim['interval'][0]:+.4f}, {claim['interval'][1]:+.4f}]"
+    assert cells[5] == "2 x 6" and cells[6] == ", ".join(f"{d:+.3f}" for d in claim["per_seed"])
+    assert "Not run: " in text and "needs md2_day" in text
+    # the prompt table: means over the two seeds, the scale's range over both, one seed of two above its null
+    prompt = doc["prompt"]["with_gcpa"]
+    assert prompt["runs"] == 2 and (prompt["scale_min"], prompt["scale_max"]) == (0.98, 1.01)
+    night = prompt["conditions"]["night"]
+    assert night["entropy"] == pytest.approx(1.55) and night["top_weight"] == pytest.approx(0.26)
+    assert night["path_std_to_feature_std"] == pytest.approx(0.3)
+    assert night["mix_distance"] == pytest.approx({"total_variation": 0.004, "null_high": 0.004,
+                                                   "seeds_above_null": 1, "seeds": 2})
+    assert "baseline" not in doc["prompt"]  # a row without a prompt module has no prompt figures
+    (row,) = [x for x in text.splitlines() if x.startswith("|  | night | 1.5500")]
+    assert "| 0.0040 | 0.0040 | 1 of 2 |" in row
