@@ -602,9 +602,33 @@ def cost_claim(sections: dict, cfg) -> list[str]:
     if ratios:
         lines.append("- GCPA costs little time: training seconds per step, mean over a row's runs, timed as the queue "
                      "ran (not isolated: whatever else ran on the machine is in them): "
-                     + "; ".join(ratios) + ". Queue timings carry no interval: `bench/train_step_time.py` "
-                     "is the repeated measurement (goal: <= 1.10x).")
+                     + "; ".join(ratios) + ". Queue timings carry no interval and compare nothing across machines "
+                     "or days: `bench/train_step_time.py` is the repeated measurement (goal: <= 1.10x).")
+    measured = step_time_line(STEP_TIME_RESULTS)
+    if measured:
+        lines.append(measured)
     return lines
+
+
+#: the committed result of bench/train_step_time.py (the repeated, isolated step timing)
+STEP_TIME_RESULTS = ROOT / "bench" / "results" / "train_step_time.json"
+
+
+def step_time_line(path: Path) -> str | None:
+    """GCPA's step time over the baseline's from ``bench/train_step_time.py``'s JSON, per input size, with the
+    load average the run recorded before it (None without the file)."""
+    if not path.is_file():
+        return None
+    doc = json.loads(path.read_text())
+    ratios = [f"{r['ratio_to_baseline']:.3f}x at {r['size'][0]}x{r['size'][1]} (median of {doc.get('repeats', '?')} "
+              f"steps: {r['median_s']:.3f} s)" for r in doc.get("results", []) if r.get("variant") == "gcpa"]
+    if not ratios:
+        return None
+    load = doc.get("load_before")
+    load_text = f"; load average before the run {min(load):.1f}-{max(load):.1f}" if load else ""
+    shown = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+    return (f"- GCPA's step time over the baseline's, `bench/train_step_time.py` (`{shown}`, "
+            f"batch {doc.get('batch')}, {doc.get('threads')} threads{load_text}): " + "; ".join(ratios) + ".")
 
 
 def header(runs: dict[str, dict], rows: dict[str, dict[str, list[dict]]]) -> list[str]:

@@ -417,3 +417,19 @@ def test_bench_claims_tabulates_each_claim_and_the_prompt_selection_over_seeds(t
     assert "baseline" not in doc["prompt"]  # a row without a prompt module has no prompt figures
     (row,) = [x for x in text.splitlines() if x.startswith("|  | night | 1.5500")]
     assert "| 0.0040 | 0.0040 | 1 of 2 |" in row
+
+
+def test_the_gcpa_step_time_line_reads_the_isolated_benchmark_and_its_load(tmp_path):
+    import json
+
+    import bench.claims as bench
+
+    path = tmp_path / "train_step_time.json"
+    path.write_text(json.dumps({
+        "batch": 8, "threads": 2, "repeats": 5, "load_before": [0.2, 0.05, 0.1],
+        "results": [{"variant": "baseline", "size": [192, 96], "median_s": 1.0, "ratio_to_baseline": 1.0},
+                    {"variant": "gcpa", "size": [192, 96], "median_s": 1.25, "ratio_to_baseline": 1.25}]}))
+    line = bench.step_time_line(path)
+    assert "1.250x at 192x96 (median of 5 steps: 1.250 s)" in line and "load average before the run 0.1-0.2" in line
+    assert "1.000x" not in line  # GCPA's ratio only
+    assert bench.step_time_line(tmp_path / "absent.json") is None
