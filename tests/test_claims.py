@@ -274,6 +274,21 @@ def _bench_run(folder, name: str, seed: int, sd_weight: float, effect: float) ->
                                                           "sequences": 1, "span_m": 600.0}}))
 
 
+def _claims_report(runs, out, monkeypatch):
+    """Run bench/claims.py on the folder of runs ``runs``, writing c.md and c.json into ``out``."""
+    import sys
+    from pathlib import Path
+
+    import bench.claims as bench
+
+    out.mkdir()
+    monkeypatch.setattr(sys, "argv", ["claims.py", "--from", str(runs), "--out", str(out / "c.md"), "--json",
+                                      str(out / "c.json"), "--notes", str(out / "none.md"), "--params",
+                                      str(Path(__file__).resolve().parents[1] / "params.yaml")])
+    bench.main()
+    return out
+
+
 def test_bench_claims_rebuilds_from_a_folder_with_seeded_rows(tmp_path, monkeypatch):
     import json
     import sys
@@ -322,8 +337,6 @@ def test_a_role_takes_its_name_s_seed_runs():
 
 def test_bench_claims_reports_the_rows_beyond_the_paper_and_what_the_design_can_decide(tmp_path, monkeypatch):
     import json
-    import sys
-    from pathlib import Path
 
     import bench.claims as bench
 
@@ -336,12 +349,7 @@ def test_bench_claims_reports_the_rows_beyond_the_paper_and_what_the_design_can_
                                    ("b-t3-with-sd-bn-update", 0, 4, 0.01), ("b-t3-with-sd-bn-update-s1", 1, 4, 0.02),
                                    ("b-t3-with-sd-bn-update-s2", 2, 4, 0.015)):
         _bench_run(runs, name, seed, sd, effect)
-    out = tmp_path / "out"
-    out.mkdir()
-    monkeypatch.setattr(sys, "argv", ["claims.py", "--from", str(runs), "--out", str(out / "c.md"), "--json",
-                                      str(out / "c.json"), "--notes", str(out / "none.md"), "--params",
-                                      str(Path(__file__).resolve().parents[1] / "params.yaml")])
-    bench.main()
+    out = _claims_report(runs, tmp_path / "out", monkeypatch)
     doc = json.loads((out / "c.json").read_text())["datasets"]["robotcar"]
     assert set(doc["rows"]) == {"baseline", "with_sd", "with_sd_bn_update"}
     (bn,) = [c for c in doc["diagnostics"] if c["key"] == "bn_untouched_helps_night"]
@@ -371,8 +379,6 @@ def _prompt_block(entropy: float, top: float, scale: tuple[float, float], night_
 
 def test_bench_claims_tabulates_each_claim_and_the_prompt_selection_over_seeds(tmp_path, monkeypatch):
     import json
-    import sys
-    from pathlib import Path
 
     import bench.claims as bench
 
@@ -390,12 +396,7 @@ def test_bench_claims_tabulates_each_claim_and_the_prompt_selection_over_seeds(t
         params.write_text(params.read_text().replace("gcpa: false", "gcpa: true"))
         metrics["prompt"], metrics["model"]["prompt_module"] = block, "gcpa"
         path.write_text(json.dumps(metrics))
-    out = tmp_path / "out"
-    out.mkdir()
-    monkeypatch.setattr(sys, "argv", ["claims.py", "--from", str(runs), "--out", str(out / "c.md"), "--json",
-                                      str(out / "c.json"), "--notes", str(out / "none.md"), "--params",
-                                      str(Path(__file__).resolve().parents[1] / "params.yaml")])
-    bench.main()
+    out = _claims_report(runs, tmp_path / "out", monkeypatch)
     text = (out / "c.md").read_text()
     doc = json.loads((out / "c.json").read_text())["datasets"]["robotcar"]
     # at a glance: one line for the GCPA claim with its interval and both seeds' own differences
